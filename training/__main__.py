@@ -1,0 +1,121 @@
+"""``python -m training {data,train,eval,export,figures} ...`` — see README."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from .data import TABLE1, ensure_dataset, parse_density, table1_config
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data-dir", type=Path, default=Path("data"), help="where datasets are cached (default: data/)")
+    p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    p.add_argument("--density", type=parse_density, default=(0.3, 0.3),
+                   help="wall probability p, or a range lo:hi sampled per maze (default 0.3)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m training")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    d = sub.add_parser("data", help="generate (or check) the Table-1 datasets")
+    d.add_argument("--size", type=int, nargs="+", default=sorted(TABLE1))
+    _common(d)
+
+    t = sub.add_parser("train", help="train one model")
+    t.add_argument("--model", choices=["flow", "diff", "cnn"], required=True)
+    t.add_argument("--size", type=int, choices=sorted(TABLE1), required=True)
+    t.add_argument("--steps", type=int, default=3000, help="total optimizer steps")
+    t.add_argument("--batch-size", type=int, default=32)
+    t.add_argument("--lr", type=float, default=1e-3)
+    t.add_argument("--ema-decay", type=float, default=0.999)
+    t.add_argument("--warmup", type=int, default=200)
+    t.add_argument("--augment", action="store_true", help="random dihedral transform per batch")
+    t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto")
+    t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
+                   help="condition channels shown to the net (Table 3 ablation)")
+    t.add_argument("--base-channels", type=int, default=None)
+    t.add_argument("--res-blocks", type=int, default=None)
+    t.add_argument("--eval-every", type=int, default=500)
+    t.add_argument("--ckpt-every", type=int, default=250)
+    t.add_argument("--train-seed", type=int, default=0)
+    t.add_argument("--runs", type=Path, default=Path("runs"), help="checkpoint folder (default runs/)")
+    t.add_argument("--name", default=None, help="run name (default KIND-SIZE[-CONDITIONING])")
+    t.add_argument("--resume", action="store_true",
+                   help="continue runs/NAME/last.pt exactly, else warm-restart from model_store/NAME.pt")
+    t.add_argument("--init", type=Path, default=None, help="initial weights (checkpoint or exported model), e.g. a smaller size")
+    t.add_argument("--store", type=Path, default=Path("model_store"))
+    t.add_argument("--max-minutes", type=float, default=None, help="stop (and checkpoint) after this long")
+    t.add_argument("--no-progress", action="store_true")
+    _common(t)
+
+    e = sub.add_parser("eval", help="the paper's tables on the committed checkpoints")
+    e.add_argument("--store", type=Path, default=Path("model_store"))
+    e.add_argument("--out", type=Path, default=Path("docs/results"))
+    e.add_argument("--tables", nargs="+", default=["2", "3", "4", "verifier"],
+                   help="which tables: 2 3 4 verifier generalisation")
+    e.add_argument("--limit", type=int, default=None, help="evaluate only the first N eval mazes")
+    e.add_argument("--figures", action="store_true", help="also render the Fig. 4/5/6 PNGs")
+    _common(e)
+
+    x = sub.add_parser("export", help="TorchScript + model card into model_store/")
+    x.add_argument("checkpoints", type=Path, nargs="+", help="runs/NAME/last.pt files")
+    x.add_argument("--store", type=Path, default=Path("model_store"))
+    x.add_argument("--eval-mazes", type=int, default=None, help="score the card on the first N eval mazes (default all)")
+    _common(x)
+
+    args = ap.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+
+    if args.cmd == "data":
+        import time
+        for size in args.size:
+            t0 = time.time()
+            data = ensure_dataset(table1_config(size, args.seed, args.density), args.data_dir)
+            print(f"{size}x{size}: {len(data['train']['walls'])} train / {len(data['eval']['walls'])} eval "
+                  f"({time.time() - t0:.1f} s)")
+        return 0
+
+    if args.cmd == "train":
+        from .train import RunConfig, TrainConfig, model_config_for, train
+        overrides = {k: v for k, v in (("base_channels", args.base_channels), ("res_blocks", args.res_blocks))
+                     if v is not None}
+        mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
+        tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+                           warmup=args.warmup, ema_decay=args.ema_decay, seed=args.train_seed,
+                           augment=args.augment, precision=args.precision, eval_every=args.eval_every,
+                           ckpt_every=args.ckpt_every)
+        run = RunConfig(table1_config(args.size, args.seed, args.density), mcfg, tcfg)
+        name = args.name or f"{args.model}-{args.size}" + ("" if args.conditioning == "all" else f"-{args.conditioning}")
+        st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,
+                   store_file=args.store / f"{name}.pt", max_minutes=args.max_minutes,
+                   progress=not args.no_progress)
+        print(json.dumps({"name": name, "step": st.step, "seconds": round(st.train_seconds, 1),
+                          "last_eval": st.history[-1] if st.history else None}))
+        return 0
+
+    if args.cmd == "export":
+        from .export import export
+        for ck in args.checkpoints:
+            out = export(ck, args.store, args.data_dir, eval_mazes=args.eval_mazes)
+            card = json.loads(out.with_suffix(".json").read_text())
+            print(f"{out}: validity {card['eval']['validity']:.1f}% single-path {card['eval']['single_path']:.1f}% "
+                  f"({card['eval']['n']} mazes, {card['default_steps']} steps)")
+        return 0
+
+    if args.cmd == "eval":
+        from .evaluate import run_eval
+        run_eval(args)
+        return 0
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""Export a training checkpoint's EMA weights as TorchScript + a JSON model card.
+
+The exported module has the fixed signature
+    forward(x_t: (B,1,H,W) float32, t: (B,) float32, cond: (B,3,H,W) float32) -> (B,1,H,W)
+for every kind (the CNN ignores x_t and t), so the service needs no per-kind
+code beyond the sampler named in the card.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from genplanner import diffusion
+from genplanner.metrics import summarize
+from genplanner.nn.unet import UNet, count_params
+from genplanner.samplers import SAMPLERS
+
+from .data import ensure_dataset
+from .predict import predict, score
+from .train import RunConfig
+
+TIME_CONVENTION = ("data at t=0, noise at t=1; flow: x_t=(1-t)x0+t*x1, Euler from t=1 to 0; "
+                   f"diff: DDPM step i in 0..{diffusion.T - 1} shown as t=(i+1)/T, cosine schedule; "
+                   "path cells are output > 0; input cond channels = walls, start, goal in {0,1}")
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def call_latency_ms(module, size: int, batch: int, repeats: int = 5) -> float:
+    """Median wall time of one network call, ms (this machine, current threads)."""
+    x = torch.randn(batch, 1, size, size)
+    t = torch.rand(batch)
+    c = torch.zeros(batch, 3, size, size)
+    times = []
+    with torch.inference_mode():
+        module(x, t, c)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            module(x, t, c)
+            times.append(1000 * (time.perf_counter() - t0))
+    return sorted(times)[len(times) // 2]
+
+
+def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None,
+           eval_mazes: int | None = None) -> Path:
+    sd = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+    run = RunConfig.from_dict(sd["config"])
+    kind, size = run.train.kind, run.data.size
+    name = name or f"{kind}-{size}" + ("" if run.model.conditioning == "all" else f"-{run.model.conditioning}")
+    model = UNet(run.model)
+    model.load_state_dict(sd["ema"])
+    model.eval()
+    scripted = torch.jit.script(model)
+    store.mkdir(parents=True, exist_ok=True)
+    out = store / f"{name}.pt"
+    scripted.save(str(out))
+    sampler = SAMPLERS[kind]
+    ev = ensure_dataset(run.data, data_dir)["eval"]
+    loaded = torch.jit.load(str(out))
+    outputs = predict(kind, loaded, ev, n=eval_mazes, steps=sampler.default_steps)
+    metrics = summarize(score(ev, outputs))
+    card = {
+        "name": name,
+        "kind": kind,
+        "grid_size": size,
+        "sampler": sampler.name,
+        "default_steps": sampler.default_steps,
+        "max_steps": sampler.max_steps,
+        "time_convention": TIME_CONVENTION,
+        "conditioning": run.model.conditioning,
+        "parameters": count_params(model),
+        "config": sd["config"],
+        "training": {"steps": sd["step"], "seconds": round(sd["train_seconds"], 1),
+                     "cpu_hours": round(sd["train_seconds"] * torch.get_num_threads() / 3600, 3),
+                     "threads": torch.get_num_threads(), "history": sd["history"]},
+        "data_seed": run.data.seed,
+        "eval": dict(metrics, steps=sampler.default_steps, split="eval", seed=0),
+        "latency_ms_per_call": {"batch_1": round(call_latency_ms(loaded, size, 1), 2),
+                                "batch_64": round(call_latency_ms(loaded, size, 64), 2),
+                                "threads": torch.get_num_threads()},
+        "sha256": sha256(out),
+        "torch_version": torch.__version__,
+        "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    out.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
+    return out

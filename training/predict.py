@@ -1,0 +1,45 @@
+"""Batched prediction + scoring over a dataset split; shared by the training
+loop's periodic check and the evaluation CLI."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from genplanner.maze import Maze
+from genplanner.metrics import PlanMetrics, evaluate_plan
+from genplanner.samplers import sample
+
+
+def conditions(arrays: dict[str, np.ndarray], idx: np.ndarray | slice) -> torch.Tensor:
+    """(B, 3, H, W) float condition tensor (walls, start, goal) for rows idx."""
+    return torch.from_numpy(np.stack([arrays["walls"][idx], arrays["start"][idx], arrays["goal"][idx]], 1)).float()
+
+
+def targets(arrays: dict[str, np.ndarray], idx: np.ndarray | slice) -> torch.Tensor:
+    """(B, 1, H, W) path maps in {-1, 1}."""
+    return torch.from_numpy(arrays["path"][idx][:, None]).float() * 2 - 1
+
+
+@torch.inference_mode()
+def predict(kind: str, model, arrays, n: int | None = None, steps: int = 10, seed: int = 0,
+            batch_size: int = 100, return_trajectory: bool = False):
+    """Raw final outputs (N, H, W) for the first n mazes (and x̂_0 trajectories)."""
+    n = len(arrays["walls"]) if n is None else min(n, len(arrays["walls"]))
+    g = torch.Generator().manual_seed(seed)
+    outs, trajs = [], []
+    for i in range(0, n, batch_size):
+        cond = conditions(arrays, slice(i, min(n, i + batch_size)))
+        x, traj = sample(kind, model, cond, steps, g, return_trajectory=return_trajectory)
+        outs.append(x[:, 0].float().numpy())
+        if return_trajectory:
+            trajs.append(torch.stack(traj, 1)[:, :, 0].float().numpy())
+    out = np.concatenate(outs)
+    return (out, np.concatenate(trajs)) if return_trajectory else out
+
+
+def score(arrays, outputs: np.ndarray) -> list[PlanMetrics]:
+    res = []
+    for i, out in enumerate(outputs):
+        maze = Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
+        res.append(evaluate_plan(maze, out, int(arrays["length"][i])))
+    return res

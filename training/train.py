@@ -1,0 +1,228 @@
+"""The training loop: AdamW + EMA, optional bf16 autocast, channels_last,
+CUDA when present, DDP when launched by ``torchrun``.
+
+Exact resume: the batch indices and noise of step k come from a generator
+seeded by (seed, k, rank), so a run resumed from the checkpoint of step k
+draws exactly what the uninterrupted run would have drawn.  The checkpoint
+holds model, EMA, optimizer, step, history and the run config (as primitives,
+so ``torch.load(weights_only=True)`` reads it).
+
+Warm restart: when no training checkpoint exists, ``--resume`` falls back to the
+exported model in ``model_store/`` (its EMA weights and card), with a fresh
+optimizer — how a later session continues a committed model.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel as DDP
+
+from genplanner.metrics import summarize
+from genplanner.nn.unet import UNet, UNetConfig, check_size
+
+from .data import DataConfig, ensure_dataset
+from .objectives import KINDS, loss_fn
+from .predict import conditions, predict, score, targets
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    kind: str = "flow"
+    steps: int = 3000  # total optimizer steps (the run stops there)
+    batch_size: int = 32  # per process
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    warmup: int = 200
+    ema_decay: float = 0.999
+    grad_clip: float = 1.0
+    seed: int = 0
+    augment: bool = False  # random dihedral transform of each batch
+    precision: str = "auto"  # fp32 | bf16 | auto (bf16 on CUDA or AMX CPUs)
+    eval_every: int = 500
+    eval_mazes: int = 100
+    ckpt_every: int = 250
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    data: DataConfig
+    model: UNetConfig
+    train: TrainConfig
+
+    @staticmethod
+    def from_dict(d: dict) -> "RunConfig":
+        return RunConfig(DataConfig.from_dict(d["data"]), UNetConfig.from_dict(d["model"]),
+                         TrainConfig(**d["train"]))
+
+
+def model_config_for(kind: str, **overrides) -> UNetConfig:
+    base = dict(base_channels=16, channel_mults=(1, 2, 4, 8), res_blocks=1, attn_levels=(3,))
+    if kind == "cnn":
+        base.update(time_embedding=False, use_x=False)
+    base.update(overrides)
+    return UNetConfig(**base)
+
+
+def use_bf16(precision: str, device: torch.device) -> bool:
+    if precision == "auto":
+        # on AVX2-only CPUs bf16 is emulated and ~10x slower than fp32 (measured)
+        return device.type == "cuda" or "AMX" in torch.backends.cpu.get_cpu_capability()
+    return precision == "bf16"
+
+
+def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
+    return torch.Generator().manual_seed((seed * 1_000_003 + step) * 131 + rank)
+
+
+def dihedral(x: torch.Tensor, k: int) -> torch.Tensor:
+    """One of the 8 symmetries of the square (k in 0..7) on (B, C, H, W)."""
+    x = torch.rot90(x, k % 4, dims=(2, 3))
+    return x.flip(3) if k >= 4 else x
+
+
+@dataclass
+class State:
+    model: torch.nn.Module
+    ema: torch.nn.Module
+    opt: torch.optim.Optimizer
+    step: int = 0
+    train_seconds: float = 0.0
+    history: list = field(default_factory=list)
+
+
+def save_checkpoint(path: Path, run: RunConfig, st: State) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    torch.save({"config": asdict(run), "model": st.model.state_dict(), "ema": st.ema.state_dict(),
+                "opt": st.opt.state_dict(), "step": st.step, "train_seconds": st.train_seconds,
+                "history": st.history}, tmp)
+    tmp.replace(path)
+
+
+def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
+    """(state_dict, card) of an exported TorchScript model."""
+    card = json.loads(store_file.with_suffix(".json").read_text())
+    return torch.jit.load(str(store_file), map_location="cpu").state_dict(), card
+
+
+def _ddp_setup() -> tuple[int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return (dist.get_rank(), world) if world > 1 else (0, 1)
+
+
+def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
+          init: Path | None = None, store_file: Path | None = None,
+          max_minutes: float | None = None, progress: bool = True) -> State:
+    """Train until run.train.steps (or max_minutes); checkpoints to out_dir/last.pt."""
+    tc = run.train
+    if tc.kind not in KINDS:
+        raise ValueError(f"model kind must be one of {KINDS}, got {tc.kind!r}")
+    check_size(run.model, run.data.size, run.data.size)
+    rank, world = _ddp_setup()
+    device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
+    bf16 = use_bf16(tc.precision, device)
+    if rank == 0:
+        data = ensure_dataset(run.data, data_dir)
+    if world > 1:
+        dist.barrier()
+    if rank != 0:
+        data = ensure_dataset(run.data, data_dir)
+    tr, ev = data["train"], data["eval"]
+    x0_all, cond_all = targets(tr, slice(None)), conditions(tr, slice(None))
+
+    model = UNet(run.model).to(device).to(memory_format=torch.channels_last)
+    ema = copy.deepcopy(model).requires_grad_(False)
+    opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    st = State(model, ema, opt)
+    ckpt = Path(out_dir) / "last.pt"
+    if resume and ckpt.exists():
+        sd = torch.load(ckpt, map_location=device, weights_only=True)
+        model.load_state_dict(sd["model"])
+        ema.load_state_dict(sd["ema"])
+        opt.load_state_dict(sd["opt"])
+        st.step, st.train_seconds, st.history = sd["step"], sd["train_seconds"], sd["history"]
+    elif resume and store_file is not None and store_file.exists():
+        weights, card = load_weights_from_store(store_file)
+        model.load_state_dict(weights)
+        ema.load_state_dict(weights)
+        st.step, st.train_seconds = card["training"]["steps"], card["training"]["seconds"]
+        st.history = card["training"].get("history", [])
+        if rank == 0:
+            print(f"warm restart from {store_file} at step {st.step} (fresh optimizer)")
+    elif init is not None:
+        src = Path(init)
+        if src.suffix == ".pt" and src.with_suffix(".json").exists():
+            weights, card = load_weights_from_store(src)
+            prior = card["training"]["seconds"]
+        else:
+            sd = torch.load(src, map_location=device, weights_only=True)
+            weights, prior = sd["ema"], sd["train_seconds"]
+        model.load_state_dict(weights)
+        ema.load_state_dict(weights)
+        st.train_seconds = prior  # curriculum: the compute of the parent counts too
+        st.history = [{"init_from": str(src), "seconds": prior}]
+    start_step = st.step
+    net = DDP(model) if world > 1 else model
+
+    bar = None
+    if progress and rank == 0:
+        from tqdm import tqdm
+        bar = tqdm(total=tc.steps, initial=st.step, desc=f"{tc.kind}-{run.data.size}", mininterval=5)
+    t0 = time.time()
+    seconds_at_start = st.train_seconds
+    n = len(x0_all)
+    done = False
+    while st.step < tc.steps and not done:
+        g = step_generator(tc.seed, st.step, rank)
+        idx = torch.randint(0, n, (tc.batch_size,), generator=g)
+        x0, cond = x0_all[idx], cond_all[idx]
+        if tc.augment:
+            k = int(torch.randint(0, 8, (1,), generator=g))
+            x0, cond = dihedral(x0, k), dihedral(cond, k)
+        x0 = x0.to(device).contiguous(memory_format=torch.channels_last)
+        cond = cond.to(device).contiguous(memory_format=torch.channels_last)
+        lr = tc.lr * min(1.0, (st.step - start_step + 1) / tc.warmup) if tc.warmup else tc.lr
+        for group in opt.param_groups:
+            group["lr"] = lr
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+            loss = loss_fn(tc.kind, net, x0, cond, g)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if tc.grad_clip:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+        opt.step()
+        with torch.no_grad():
+            for pe, pm in zip(ema.parameters(), model.parameters()):
+                pe.lerp_(pm, 1 - tc.ema_decay)
+        st.step += 1
+        st.train_seconds = seconds_at_start + (time.time() - t0)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(loss=f"{loss.item():.4f}", ips=f"{tc.batch_size * world * (st.step - start_step) / (time.time() - t0):.0f}")
+        done = st.step >= tc.steps or (max_minutes is not None and time.time() - t0 > 60 * max_minutes)
+        if rank == 0 and (st.step % tc.eval_every == 0 or done):
+            ema.eval()
+            out = predict(tc.kind, ema, ev, n=tc.eval_mazes, steps=10 if tc.kind != "cnn" else 1)
+            row = summarize(score(ev, out))
+            st.history.append({"step": st.step, "seconds": round(st.train_seconds, 1), "loss": loss.item(),
+                               "validity": row["validity"], "single_path": row["single_path"]})
+            if bar is not None:
+                bar.write(f"step {st.step}: held-out validity {row['validity']:.1f}% single-path {row['single_path']:.1f}% "
+                          f"({st.train_seconds / 60:.1f} min)")
+        if rank == 0 and (st.step % tc.ckpt_every == 0 or done):
+            save_checkpoint(ckpt, run, st)
+    if rank == 0 and st.step > start_step:
+        save_checkpoint(ckpt, run, st)
+    if bar is not None:
+        bar.close()
+    return st
