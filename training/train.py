@@ -140,10 +140,16 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
     tr, ev = data["train"], data["eval"]
     x0_all, cond_all = targets(tr, slice(None)), conditions(tr, slice(None))
 
-    model = UNet(run.model).to(device).to(memory_format=torch.channels_last)
+    with torch.random.fork_rng(devices=[]):
+        # initial weights from the run's seed: the same config gives the same run,
+        # and every DDP rank builds the same model (and so the same EMA copy)
+        torch.manual_seed(tc.seed)
+        model = UNet(run.model)
+    model = model.to(device).to(memory_format=torch.channels_last)
     ema = copy.deepcopy(model).requires_grad_(False)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     st = State(model, ema, opt)
+    warmup_from = 0  # lr warm-up counts from step 0, so a resumed run matches an uninterrupted one
     ckpt = Path(out_dir) / "last.pt"
     if resume and ckpt.exists():
         sd = torch.load(ckpt, map_location=device, weights_only=True)
@@ -157,6 +163,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         ema.load_state_dict(weights)
         st.step, st.train_seconds = card["training"]["steps"], card["training"]["seconds"]
         st.history = card["training"].get("history", [])
+        warmup_from = st.step  # fresh optimizer: warm up again
         if rank == 0:
             print(f"warm restart from {store_file} at step {st.step} (fresh optimizer)")
     elif init is not None:
@@ -172,7 +179,9 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         st.train_seconds = prior  # curriculum: the compute of the parent counts too
         st.history = [{"init_from": str(src), "seconds": prior}]
     start_step = st.step
-    net = DDP(model) if world > 1 else model
+    # broadcast_buffers=False: the only buffer is UNet.cond_keep, a constant, and
+    # syncing it each step fails under channels_last ((1,3,1,1) with two stride views)
+    net = DDP(model, broadcast_buffers=False) if world > 1 else model
 
     bar = None
     if progress and rank == 0:
@@ -191,7 +200,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
             x0, cond = dihedral(x0, k), dihedral(cond, k)
         x0 = x0.to(device).contiguous(memory_format=torch.channels_last)
         cond = cond.to(device).contiguous(memory_format=torch.channels_last)
-        lr = tc.lr * min(1.0, (st.step - start_step + 1) / tc.warmup) if tc.warmup else tc.lr
+        lr = tc.lr * min(1.0, (st.step - warmup_from + 1) / tc.warmup) if tc.warmup else tc.lr
         for group in opt.param_groups:
             group["lr"] = lr
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):

@@ -1,0 +1,73 @@
+"""Export (training.export): TorchScript file + JSON card from a tiny trained
+checkpoint."""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, replace
+
+import pytest
+import torch
+
+from genplanner.nn.unet import UNet
+from genplanner.samplers import SAMPLERS
+from tiny_run import tiny_run
+from training.export import export
+from training.train import RunConfig, train
+
+CARD_FIELDS = {"name", "kind", "grid_size", "sampler", "default_steps", "max_steps", "time_convention",
+               "conditioning", "parameters", "config", "training", "data_seed", "eval",
+               "latency_ms_per_call", "sha256", "torch_version", "exported_at"}
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("data")
+
+
+def inputs(b, n, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    cond = (torch.rand(b, 3, n, n, generator=g) < 0.3).float()
+    return torch.randn(b, 1, n, n, generator=g), torch.rand(b, generator=g), cond
+
+
+@pytest.mark.parametrize("kind,conditioning", [("flow", "all"), ("diff", "all"), ("cnn", "walls")])
+def test_export_card_hash_and_scripted_equals_eager(kind, conditioning, tmp_path, data_dir):
+    run = tiny_run(kind, steps=3)
+    run = replace(run, model=replace(run.model, conditioning=conditioning))
+    train(run, tmp_path / "run", data_dir, progress=False)
+    ckpt = tmp_path / "run" / "last.pt"
+    out = export(ckpt, tmp_path / "store", data_dir, eval_mazes=4)
+
+    name = f"{kind}-8" + ("" if conditioning == "all" else f"-{conditioning}")
+    assert out == tmp_path / "store" / f"{name}.pt"
+    card = json.loads(out.with_suffix(".json").read_text())
+    assert CARD_FIELDS <= set(card)
+    sampler = SAMPLERS[kind]
+    assert card["name"] == name and card["kind"] == kind and card["grid_size"] == 8
+    assert card["sampler"] == sampler.name and card["default_steps"] == sampler.default_steps
+    assert card["conditioning"] == conditioning
+    assert card["config"] == json.loads(json.dumps(asdict(run)))
+    assert RunConfig.from_dict(card["config"]) == run  # the model rebuilds from the card
+    assert card["training"]["steps"] == 3
+    assert card["data_seed"] == run.data.seed
+    assert card["eval"]["n"] == 4 and card["eval"]["steps"] == sampler.default_steps
+    assert card["torch_version"] == torch.__version__
+    assert "t=0" in card["time_convention"] and "t=1" in card["time_convention"]
+    assert card["sha256"] == hashlib.sha256(out.read_bytes()).hexdigest()
+
+    sd = torch.load(ckpt, weights_only=True)
+    eager = UNet(run.model).eval()
+    eager.load_state_dict(sd["ema"])
+    assert card["parameters"] == sum(p.numel() for p in eager.parameters())
+    loaded = torch.jit.load(str(out))
+    x, t, c = inputs(3, 8)
+    with torch.no_grad():
+        expected = eager(x, t, c)
+        assert expected.abs().max() > 0  # the head moved off zero: a real comparison
+        for _ in range(3):
+            assert torch.equal(loaded(x, t, c), expected)
+    # the exported module carries the EMA weights, not the raw ones
+    scripted_sd = loaded.state_dict()
+    assert not all(torch.equal(sd["model"][k], v) for k, v in sd["ema"].items())
+    assert all(torch.equal(scripted_sd[k], v) for k, v in sd["ema"].items())

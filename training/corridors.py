@@ -1,0 +1,59 @@
+"""Corridor mazes for the generalisation report: a depth-first-search
+("recursive backtracker") maze on a (n x n) cell grid drawn as a
+(2n+1) x (2n+1) wall grid, padded with walls to the model size.  Unlike the
+training distribution these have one route between any two cells, long
+corridors and many dead ends."""
+from __future__ import annotations
+
+import numpy as np
+
+from genplanner.astar import astar, route_mask
+
+
+def dfs_maze(cells: int, rng: np.random.Generator) -> np.ndarray:
+    """(2*cells+1, 2*cells+1) bool walls of a perfect maze."""
+    size = 2 * cells + 1
+    walls = np.ones((size, size), dtype=bool)
+    seen = np.zeros((cells, cells), dtype=bool)
+    stack = [(int(rng.integers(cells)), int(rng.integers(cells)))]
+    seen[stack[0]] = True
+    walls[2 * stack[0][0] + 1, 2 * stack[0][1] + 1] = False
+    while stack:
+        r, c = stack[-1]
+        options = [(r + dr, c + dc) for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))
+                   if 0 <= r + dr < cells and 0 <= c + dc < cells and not seen[r + dr, c + dc]]
+        if not options:
+            stack.pop()
+            continue
+        nr, nc = options[int(rng.integers(len(options)))]
+        seen[nr, nc] = True
+        walls[2 * nr + 1, 2 * nc + 1] = False
+        walls[r + nr + 1, c + nc + 1] = False  # the wall between the two cells
+        stack.append((nr, nc))
+    return walls
+
+
+def corridor_split(size: int, n: int, seed: int = 0, min_length: int = 20) -> dict[str, np.ndarray]:
+    """n corridor mazes as a dataset split (same arrays as training.data)."""
+    rng = np.random.default_rng(seed)
+    cells = (size - 1) // 2
+    out = {k: np.zeros((n, size, size), np.uint8) for k in ("walls", "start", "goal", "path")}
+    lengths = np.zeros(n, np.int32)
+    got = 0
+    while got < n:
+        walls = np.ones((size, size), dtype=bool)
+        inner = dfs_maze(cells, rng)
+        walls[: inner.shape[0], : inner.shape[1]] = inner
+        free = np.flatnonzero(~walls)
+        s, g = rng.choice(free, size=2, replace=False)
+        start, goal = divmod(int(s), size), divmod(int(g), size)
+        route = astar(walls, start, goal)
+        if route is None or len(route) - 1 < min_length:
+            continue
+        out["walls"][got], out["path"][got] = walls, route_mask(route, walls.shape)
+        out["start"][got][start] = 1
+        out["goal"][got][goal] = 1
+        lengths[got] = len(route) - 1
+        got += 1
+    out["length"] = lengths
+    return out

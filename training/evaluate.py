@@ -1,0 +1,185 @@
+"""``python -m training eval``: the paper's Tables 2-4, the verified best-of-8
+row and the generalisation report, on the exported models in model_store/.
+
+Protocol (the paper's): Table-1 eval splits, raw output thresholded at 0, the
+shared metrics module, one sample per maze unless stated.  Each table is
+printed, and written as markdown + JSON under docs/results/ together with the
+command line that produced it.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from genplanner.maze import Maze
+from genplanner.metrics import summarize
+from genplanner.verifier import best_of
+
+from .data import DataConfig, ensure_dataset, generate_split, table1_config
+from .predict import conditions, predict, score
+
+# The paper's numbers: validity %, single-path %, length ratio, branch-rate %.
+PAPER_T2 = {
+    (8, "cnn"): (92.8, 89.2, 1.00, 0.29), (8, "flow"): (94.0, 92.4, 1.00, 0.26), (8, "diff"): (90.4, 77.2, 1.02, 1.95),
+    (16, "cnn"): (74.0, 65.2, 1.00, 0.82), (16, "flow"): (88.6, 86.2, 1.01, 0.19), (16, "diff"): (84.6, 67.6, 1.03, 2.15),
+    (32, "cnn"): (49.6, 45.2, 1.00, 0.42), (32, "flow"): (82.2, 81.6, 1.01, 0.05), (32, "diff"): (88.6, 82.8, 1.03, 0.44),
+    (48, "cnn"): (38.7, 28.4, 1.00, 0.95), (48, "flow"): (88.0, 86.1, 1.02, 0.09), (48, "diff"): (89.0, 76.1, 1.04, 0.47),
+}
+PAPER_T3 = {"none": (0.0, 33.7, None, 0.18), "start_goal": (6.4, 6.3, 1.06, 0.03),
+            "walls": (0.1, 73.3, 1.00, 0.22), "all": (88.0, 86.1, 1.02, 0.09)}
+PAPER_T4 = {
+    "flow": {50: (88.0, 86.1, 1.02, 0.09), 30: (87.7, 85.5, 1.02, 0.10), 20: (86.4, 84.6, 1.02, 0.10),
+             10: (85.8, 83.0, 1.02, 0.15), 5: (79.1, 75.9, 1.01, 0.14), 1: (23.7, 20.4, 1.00, 0.65)},
+    "diff": {50: (89.0, 76.1, 1.04, 0.47), 30: (88.0, 71.1, 1.04, 0.62), 20: (85.5, 65.6, 1.03, 0.71),
+             10: (81.3, 52.0, 1.03, 1.27), 5: (65.7, 10.7, 1.03, 3.91), 1: (98.9, 0.0, 1.00, 71.05)},
+}
+SIZES = (8, 16, 32, 48)
+
+
+def load_model(store: Path, name: str):
+    """(TorchScript module, card) or None if the model is not in the store."""
+    path = store / f"{name}.pt"
+    if not path.exists():
+        return None
+    return torch.jit.load(str(path), map_location="cpu").eval(), json.loads(path.with_suffix(".json").read_text())
+
+
+def _fmt(v, digits=2):
+    return "—" if v is None else f"{v:.{digits}f}"
+
+
+def _row(label: list[str], ours: dict | None, paper) -> str:
+    cells = list(label)
+    if ours is None:
+        cells += ["not trained"] * 4
+    else:
+        cells += [_fmt(ours["validity"]), _fmt(ours["single_path"]), _fmt(ours["length_ratio"]),
+                  _fmt(ours["branch_rate"])]
+    cells += ["—"] * 4 if paper is None else [_fmt(paper[0]), _fmt(paper[1]), _fmt(paper[2]), _fmt(paper[3])]
+    return "| " + " | ".join(cells) + " |"
+
+
+HEAD = ("Validity % | Single-Path % | Length Ratio | Branch-Rate % | "
+        "paper Validity | paper Single-Path | paper LR | paper BR")
+
+
+def evaluate(kind, module, arrays, steps, limit, samples: int = 1, seed: int = 0) -> dict:
+    n = len(arrays["walls"]) if limit is None else min(limit, len(arrays["walls"]))
+    t0 = time.time()
+    if samples == 1:
+        res = score(arrays, predict(kind, module, arrays, n=n, steps=steps, seed=seed))
+        valid_any = None
+    else:
+        res, valid_any = [], 0
+        g = torch.Generator().manual_seed(seed)
+        from genplanner.samplers import sample
+        with torch.inference_mode():
+            for i in range(n):
+                cond = conditions(arrays, slice(i, i + 1)).repeat(samples, 1, 1, 1)
+                x, _ = sample(kind, module, cond, steps, g)
+                maze = Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
+                _, best, n_valid = best_of(maze, x[:, 0].numpy(), int(arrays["length"][i]))
+                res.append(best)
+                valid_any += n_valid > 0
+    row = summarize(res)
+    row.update(steps=steps, samples=samples, seconds=round(time.time() - t0, 1))
+    return row
+
+
+def run_eval(args) -> dict:
+    store, out = Path(args.store), Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = {s: ensure_dataset(table1_config(s, args.seed, args.density), args.data_dir)["eval"] for s in SIZES}
+    results: dict = {"command": "python -m training eval " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["eval"] else []),
+                     "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                     "machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads",
+                     "limit": args.limit, "tables": {}}
+    md = [f"# Results\n\nCommand: `{results['command']}`  \nDate: {results['date']}  \nMachine: {results['machine']}  \n"
+          f"Eval mazes per row: {'all (Table 1 eval split)' if args.limit is None else f'first {args.limit} of each eval split'}\n"]
+
+    if "2" in args.tables:
+        md += ["## Table 2 — CNN / DiffPlanner / FlowPlanner (single sample, card default steps; the paper used 50)\n",
+               f"| Size | Model | Steps | {HEAD} |", "|" + "---|" * 11]
+        t2 = {}
+        for size in SIZES:
+            for kind in ("cnn", "diff", "flow"):
+                loaded = load_model(store, f"{kind}-{size}")
+                row = None
+                if loaded:
+                    module, card = loaded
+                    row = evaluate(kind, module, data[size], card["default_steps"], args.limit)
+                    t2[f"{kind}-{size}"] = row
+                steps = "—" if row is None else str(row["steps"])
+                md.append(_row([f"{size}×{size}", kind, steps], row, PAPER_T2[(size, kind)]))
+                print(md[-1], flush=True)
+        results["tables"]["2"] = t2
+
+    if "3" in args.tables:
+        md += ["\n## Table 3 — conditioning ablation, FlowPlanner 48×48, 10 steps\n",
+               f"| Conditioning | {HEAD} |", "|" + "---|" * 9]
+        t3 = {}
+        for cond in ("none", "start_goal", "walls", "all"):
+            loaded = load_model(store, "flow-48" + ("" if cond == "all" else f"-{cond}"))
+            row = evaluate("flow", loaded[0], data[48], 10, args.limit) if loaded else None
+            t3[cond] = row
+            md.append(_row([cond], row, PAPER_T3[cond]))
+            print(md[-1], flush=True)
+        results["tables"]["3"] = t3
+
+    if "4" in args.tables:
+        md += ["\n## Table 4 — sampling steps at 48×48 (single sample)\n",
+               f"| Model | Steps | {HEAD} |", "|" + "---|" * 10]
+        t4 = {}
+        for kind in ("flow", "diff"):
+            loaded = load_model(store, f"{kind}-48")
+            for steps in (50, 30, 20, 10, 5, 1):
+                row = evaluate(kind, loaded[0], data[48], steps, args.limit) if loaded else None
+                t4[f"{kind}-{steps}"] = row
+                md.append(_row([kind, str(steps)], row, PAPER_T4[kind][steps]))
+                print(md[-1], flush=True)
+        results["tables"]["4"] = t4
+
+    if "verifier" in args.tables:
+        md += ["\n## Verified best-of-8 (FlowPlanner, 10 Euler steps, 8 candidates in one batch)\n",
+               f"| Size | {HEAD} |", "|" + "---|" * 9]
+        tv = {}
+        for size in SIZES:
+            loaded = load_model(store, f"flow-{size}")
+            row = evaluate("flow", loaded[0], data[size], 10, args.limit, samples=8) if loaded else None
+            tv[str(size)] = row
+            md.append(_row([f"{size}×{size}"], row, None))
+            print(md[-1], flush=True)
+        results["tables"]["verifier"] = tv
+
+    if "generalisation" in args.tables:
+        md += ["\n## Generalisation — FlowPlanner 48×48 on unseen maze distributions (10 steps)\n",
+               f"| Mazes | {HEAD} |", "|" + "---|" * 9]
+        tg = {}
+        loaded = load_model(store, "flow-48")
+        n = args.limit or 200
+        for dens in (0.1, 0.2, 0.4):
+            cfg = DataConfig(size=48, n_train=0, n_eval=n, min_length=20, density=(dens, dens), seed=1000)
+            row = evaluate("flow", loaded[0], generate_split(cfg, "eval"), 10, None) if loaded else None
+            tg[f"density-{dens}"] = row
+            md.append(_row([f"random, density {dens}"], row, None))
+        from .corridors import corridor_split
+        row = evaluate("flow", loaded[0], corridor_split(48, n, seed=1000), 10, None) if loaded else None
+        tg["corridors"] = row
+        md.append(_row(["DFS corridor mazes"], row, None))
+        results["tables"]["generalisation"] = tg
+
+    if getattr(args, "figures", False):
+        from .figures import render_all
+        md += ["\n## Figures\n"] + [f"![{p.stem}]({p.name})" for p in render_all(store, data, out)]
+
+    tag = "_".join(args.tables)
+    (out / f"tables_{tag}.md").write_text("\n".join(md) + "\n")
+    (out / f"tables_{tag}.json").write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {out / f'tables_{tag}.md'}")
+    return results
