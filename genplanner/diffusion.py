@@ -30,12 +30,13 @@ def cosine_alpha_bar(steps: int = T, s: float = 0.008) -> torch.Tensor:
 
 
 ALPHA_BAR = cosine_alpha_bar()
+# ᾱ looked up at i + 1, so that i = -1 (clean data) reads 1.0
+_TABLE = torch.cat([torch.ones(1, dtype=torch.float64), ALPHA_BAR]).to(torch.float32)
 
 
 def alpha_bar(i: torch.Tensor) -> torch.Tensor:
     """ᾱ at integer steps i (any shape, long); i = -1 gives 1.0.  float32."""
-    table = torch.cat([torch.ones(1, dtype=torch.float64), ALPHA_BAR]).to(torch.float32)
-    return table.to(i.device)[i.long() + 1]
+    return _TABLE.to(i.device)[i.long() + 1]
 
 
 def model_time(i: torch.Tensor) -> torch.Tensor:

@@ -27,6 +27,8 @@ Model = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 def euler_schedule(steps: int) -> torch.Tensor:
+    if steps < 1:
+        raise ValueError(f"Euler steps must be >= 1, got {steps}")
     return torch.linspace(1.0, 0.0, steps + 1)
 
 

@@ -1,23 +1,22 @@
 #!/usr/bin/env bash
-# The session-1 training chain: every kind at 8, then fine-tuned up the sizes
-# (16 from 8, 32 from 16, 48 from 32), each run time-boxed, exported as it ends.
-# Usage: bash scripts/train_chain.sh [minutes-scale]   (logs in runs/chain.log)
+# A time-boxed training chain on the CPU, exporting each model as it ends.
+# Usage: THREADS=1 bash scripts/train_chain.sh LOG SPEC...
+#   SPEC = NAME:MINUTES[:INIT]   e.g. flow-32:25:runs/flow-16/last.pt
+#   A NAME whose runs/NAME/last.pt exists is resumed exactly (--resume), else it
+#   starts from INIT (the size curriculum: 16 from 8, 32 from 16, 48 from 32).
+# One thread per chain: on 2 cores, two 1-thread chains beat one 2-thread chain,
+# and a 2-thread torch process slows ~10x when anything else runs (measured).
 set -u
-scale=${1:-1}
-declare -A MIN=( [flow-8]=3 [diff-8]=3 [cnn-8]=1.5 [flow-16]=10 [diff-16]=8 [cnn-16]=3
-                 [flow-32]=12 [diff-32]=10 [cnn-32]=4 [flow-48]=15 [diff-48]=12 [cnn-48]=5 )
-prev=8
-for size in 8 16 32 48; do
-  for kind in flow diff cnn; do
-    name=$kind-$size
-    init=""
-    [ "$size" != 8 ] && init="--init runs/$kind-$prev/last.pt"
-    m=$(python3 -c "print(${MIN[$name]} * $scale)")
-    echo "== $(date +%T) $name for $m min $init" >> runs/chain.log
-    python3 -m training train --model $kind --size $size --steps 1000000 --ema-decay 0.995 \
-      --max-minutes "$m" $init --no-progress >> runs/chain.log 2>&1
-    python3 -m training export runs/$name/last.pt --eval-mazes 200 >> runs/chain.log 2>&1
-  done
-  prev=$size
+log=$1; shift
+threads=${THREADS:-1}
+for spec in "$@"; do
+  IFS=: read -r name minutes init <<< "$spec"
+  kind=${name%%-*}; size=${name#*-}; size=${size%%-*}
+  args=(--model "$kind" --size "$size" --steps 1000000 --ema-decay 0.995 --max-minutes "$minutes"
+        --threads "$threads" --no-progress)
+  if [ -f "runs/$name/last.pt" ]; then args+=(--resume); elif [ -n "$init" ]; then args+=(--init "$init"); fi
+  echo "== $(date +%T) $name for $minutes min: ${args[*]}" >> "$log"
+  python3 -m training train "${args[@]}" >> "$log" 2>&1
+  python3 -m training export "runs/$name/last.pt" --eval-mazes 200 --threads "$threads" >> "$log" 2>&1
 done
-echo "== $(date +%T) chain done" >> runs/chain.log
+echo "== $(date +%T) chain done" >> "$log"

@@ -60,10 +60,13 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
     scripted = torch.jit.script(model)
     store.mkdir(parents=True, exist_ok=True)
     out = store / f"{name}.pt"
-    scripted.save(str(out))
+    # write model and card under temporary names, then rename both, so a
+    # service never sees a new model beside an old card (sha256 mismatch)
+    tmp_model = store / f".{name}.pt.tmp"
+    scripted.save(str(tmp_model))
     sampler = SAMPLERS[kind]
     ev = ensure_dataset(run.data, data_dir)["eval"]
-    loaded = torch.jit.load(str(out))
+    loaded = torch.jit.load(str(tmp_model))
     outputs = predict(kind, loaded, ev, n=eval_mazes, steps=sampler.default_steps)
     metrics = summarize(score(ev, outputs))
     card = {
@@ -85,9 +88,12 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
         "latency_ms_per_call": {"batch_1": round(call_latency_ms(loaded, size, 1), 2),
                                 "batch_64": round(call_latency_ms(loaded, size, 64), 2),
                                 "threads": torch.get_num_threads()},
-        "sha256": sha256(out),
+        "sha256": sha256(tmp_model),
         "torch_version": torch.__version__,
         "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    out.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
+    tmp_card = store / f".{name}.json.tmp"
+    tmp_card.write_text(json.dumps(card, indent=2) + "\n")
+    tmp_model.replace(out)
+    tmp_card.replace(out.with_suffix(".json"))
     return out

@@ -1,0 +1,81 @@
+"""The FastAPI app: settings in, models loaded and warmed up in ``lifespan``.
+
+Start-up: load every model of the store, run a warm-up step on each, start the
+batcher's worker thread, then report ready.  Shut-down: stop taking requests
+(503), let in-flight rows finish (up to ``shutdown_timeout_s``), stop the worker.
+"""
+from __future__ import annotations
+
+import asyncio
+import logging
+from contextlib import asynccontextmanager
+
+import torch
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+from . import errors
+from .batcher import Batcher
+from .metrics import ServiceMetrics
+from .middleware import RequestContext
+from .planner import Planner
+from .registry import Registry, warm_up
+from .routes import router
+from .schemas import build_schemas, openapi_extra
+from .settings import Settings
+
+log = logging.getLogger("genplanner.service")
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI):
+    s: Settings = app.state.settings
+    metrics: ServiceMetrics = app.state.metrics
+    torch.set_num_threads(s.threads)
+    registry = await asyncio.to_thread(Registry.load, s.model_store)
+    for model in registry.models.values():
+        await asyncio.to_thread(warm_up, model)
+    batcher = Batcher(s.max_batch_rows, s.max_wait_ms, s.max_queue_rows, s.threads,
+                      on_step=metrics.on_step, on_drop=metrics.on_drop)
+    batcher.start()
+    metrics.watch_batcher(batcher)
+    app.state.registry, app.state.batcher = registry, batcher
+    app.state.planner = Planner(registry, batcher, s.max_steps, s.max_samples)
+    app.state.ready = bool(registry.models)
+    metrics.models_loaded.set(len(registry.models))
+    metrics.ready.set(int(app.state.ready))
+    if not registry.models:
+        log.warning("no models in %s: /readyz stays 503", s.model_store)
+    log.info("ready: %s", ", ".join(registry.models) or "no models")
+    try:
+        yield
+    finally:
+        app.state.draining, app.state.ready = True, False
+        metrics.ready.set(0)
+        await asyncio.to_thread(batcher.close, s.shutdown_timeout_s)
+        log.info("batcher stopped")
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+    app = FastAPI(title="GenPlanner", version="0.1.0", lifespan=lifespan,
+                  description="Generative path planning in grid mazes: POST /plan with a maze (JSON or PNG).")
+    app.state.settings = settings
+    app.state.metrics = ServiceMetrics()
+    app.state.schemas = build_schemas(settings)
+    app.state.ready = app.state.draining = False
+    errors.install(app)
+    app.include_router(router)
+    app.add_middleware(RequestContext, metrics=app.state.metrics)
+
+    def openapi():  # /plan reads its own body (3 content types): describe it here
+        if app.openapi_schema is None:
+            schema = get_openapi(title=app.title, version=app.version, description=app.description,
+                                 routes=app.routes)
+            op = schema["paths"]["/plan"]["post"]
+            op.update(openapi_extra(app.state.schemas))
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi
+    return app

@@ -1,0 +1,127 @@
+"""The planner: maze in, best-of-K verified plan out.  No HTTP here.
+
+1. choose the model (the smallest of the requested kind that fits) and check
+   the step count against the card and the settings;
+2. pad the maze with walls to the model's square grid (top-left corner);
+3. draw the K initial noises from a generator seeded by the request, so the
+   same seed gives the same answer whatever else shares the batch;
+4. run the K rows through the :class:`~service.batcher.Batcher`;
+5. crop back, score every candidate with the shared metrics and return the
+   best by :meth:`PlanMetrics.rank_key` (valid, then single-path, then short).
+"""
+from __future__ import annotations
+
+import asyncio
+import secrets
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from genplanner.astar import astar
+from genplanner.maze import Maze
+from genplanner.metrics import PlanMetrics, evaluate_plan, path_cells
+from genplanner.samplers import initial_noise
+
+from .batcher import Batcher, DeadlineExceeded, Overloaded, ShuttingDown
+from .errors import ServiceError, unavailable
+from .registry import LoadedModel, Registry
+
+# The batcher drops late rows itself; this margin only covers a step that is
+# running when the deadline passes.
+DEADLINE_GRACE_S = 0.25
+
+
+@dataclass(frozen=True)
+class PlanJob:
+    maze: Maze
+    model: LoadedModel
+    steps: int
+    samples: int
+    seed: int
+    return_trajectory: bool
+
+
+@dataclass(frozen=True)
+class Plan:
+    job: PlanJob
+    mask: np.ndarray  # (H, W) bool: the chosen candidate's path cells P (metrics' definition)
+    metrics: PlanMetrics
+    valid_samples: int
+    trajectory: np.ndarray | None  # (steps, H, W) x̂_0 of the chosen candidate
+    queue_s: float
+    compute_s: float
+
+
+class Planner:
+    def __init__(self, registry: Registry, batcher: Batcher, max_steps: int, max_samples: int):
+        self.registry, self.batcher = registry, batcher
+        self.max_steps, self.max_samples = max_steps, max_samples
+
+    def prepare(self, maze: Maze, model: str = "flow", steps: int | None = None, samples: int = 1,
+                seed: int | None = None, return_trajectory: bool = False) -> PlanJob:
+        """Choose the model and check the options (ServiceError 422 if they do not fit)."""
+        m = self.registry.choose(model, *maze.shape)
+        limit = min(m.max_steps, self.max_steps)
+        steps = int(m.card["default_steps"]) if steps is None else steps
+        if m.kind == "cnn" and steps != 1:
+            raise ServiceError(422, "invalid_request", f"steps: {m.name} is one-shot; steps must be 1, got {steps}",
+                               "steps")
+        if not 1 <= steps <= limit:
+            raise ServiceError(422, "invalid_request", f"steps: must be in 1..{limit} for {m.name}, got {steps}",
+                               "steps")
+        if not 1 <= samples <= self.max_samples:
+            raise ServiceError(422, "invalid_request", f"samples: must be in 1..{self.max_samples}, got {samples}",
+                               "samples")
+        seed = secrets.randbits(63) if seed is None else seed
+        return PlanJob(maze, m, steps, samples, seed, return_trajectory)
+
+    async def run(self, job: PlanJob, deadline: float | None = None,
+                  client_gone: asyncio.Future | None = None) -> Plan:
+        """Sample, verify and select.  deadline: time.monotonic() seconds.
+        Raises ServiceError 503 (queue full / shutting down), 504 (deadline),
+        499 (client_gone resolved first)."""
+        n = job.model.grid_size
+        cond = torch.from_numpy(job.maze.padded(n, n).condition())
+        x = initial_noise(job.samples, n, n, torch.Generator().manual_seed(job.seed))
+        try:
+            batch_job = self.batcher.submit(job.model, cond, x, job.steps, deadline, job.return_trajectory)
+        except Overloaded as exc:
+            raise unavailable(f"overloaded: {exc}") from None
+        except ShuttingDown as exc:
+            raise unavailable(str(exc)) from None
+        fut = asyncio.wrap_future(batch_job.future)
+        waiters = {fut} if client_gone is None else {fut, client_gone}
+        timeout = None if deadline is None else max(0.0, deadline - time.monotonic()) + DEADLINE_GRACE_S
+        await asyncio.wait(waiters, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+        if not fut.done():
+            batch_job.cancel()
+            fut.cancel()
+            if client_gone is not None and client_gone.done():
+                raise ServiceError(499, "client_closed_request", "the client closed the connection")
+            raise _timeout()
+        try:
+            result = fut.result()
+        except DeadlineExceeded:
+            raise _timeout() from None
+        except ShuttingDown as exc:
+            raise unavailable(str(exc)) from None
+        return await asyncio.to_thread(self.select, job, result)
+
+    def select(self, job: PlanJob, result) -> Plan:
+        """Crop every candidate back to the maze, score it, keep the best."""
+        maze = job.maze
+        h, w = maze.shape
+        ref = astar(maze.walls, maze.start, maze.goal)
+        shortest = None if ref is None else len(ref) - 1
+        outputs = result.outputs[:, :h, :w]
+        scored = [evaluate_plan(maze, out, shortest) for out in outputs]
+        best = min(range(len(scored)), key=lambda i: scored[i].rank_key())  # first of equals
+        traj = None if result.trajectory is None else result.trajectory[best][:, :h, :w]
+        return Plan(job, path_cells(maze, outputs[best]), scored[best], sum(m.validity for m in scored),
+                    traj, result.queue_s, result.compute_s)
+
+
+def _timeout() -> ServiceError:
+    return ServiceError(504, "deadline_exceeded", "the request's deadline passed before planning finished")

@@ -1,0 +1,121 @@
+"""The model registry: every ``<name>.pt`` + ``<name>.json`` card in the store.
+
+A card (written by ``training/export.py``) says the kind (flow / diff / cnn),
+the grid size and the sampler's step bounds.  Requests name a kind; the
+registry picks the smallest model of that kind whose grid fits the maze.
+Models trained with a reduced condition (``conditioning != "all"``, the
+ablations) are loaded and may be asked for by name, but are never the default.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from genplanner.samplers import SAMPLERS, initial_noise
+
+from .errors import ServiceError
+
+log = logging.getLogger("genplanner.service")
+CARD_FIELDS = ("name", "kind", "grid_size", "default_steps", "max_steps")
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedModel:
+    name: str
+    kind: str  # a key of genplanner.samplers.SAMPLERS
+    grid_size: int
+    card: dict
+    module: torch.nn.Module = field(repr=False)
+
+    @property
+    def sampler(self):
+        return SAMPLERS[self.kind]
+
+    @property
+    def is_default(self) -> bool:
+        return self.card.get("conditioning", "all") == "all"
+
+    @property
+    def max_steps(self) -> int:
+        return min(int(self.card["max_steps"]), self.sampler.max_steps)
+
+    def public_card(self) -> dict:
+        """The card without the (long) training history, plus ``default``."""
+        card = dict(self.card)
+        if isinstance(card.get("training"), dict):
+            card["training"] = {k: v for k, v in card["training"].items() if k != "history"}
+        return dict(card, default=self.is_default)
+
+
+def load_model(pt_path: Path) -> LoadedModel:
+    """Load one TorchScript file and its card; checks the card and the sha256."""
+    card_path = pt_path.with_suffix(".json")
+    card = json.loads(card_path.read_text())
+    missing = [f for f in CARD_FIELDS if f not in card]
+    if missing:
+        raise RuntimeError(f"model card {card_path} lacks {missing}")
+    if card["kind"] not in SAMPLERS:
+        raise RuntimeError(f"model card {card_path}: kind {card['kind']!r} is not one of {sorted(SAMPLERS)}")
+    if "sha256" in card and hashlib.sha256(pt_path.read_bytes()).hexdigest() != card["sha256"]:
+        raise RuntimeError(f"{pt_path} does not match the sha256 in its card")
+    with warnings.catch_warnings():  # TorchScript is deprecated upstream but is our export format
+        warnings.simplefilter("ignore", DeprecationWarning)
+        module = torch.jit.load(str(pt_path), map_location="cpu")
+    module.eval()
+    return LoadedModel(str(card["name"]), card["kind"], int(card["grid_size"]), card, module)
+
+
+def warm_up(model: LoadedModel, calls: int = 2) -> None:
+    """Run the sampler's step on one row (TorchScript optimises on first calls)."""
+    n = model.grid_size
+    sched = model.sampler.schedule(model.sampler.default_steps)
+    with torch.inference_mode():
+        x = initial_noise(1, n, n, torch.Generator().manual_seed(0))
+        cond = torch.zeros(1, 3, n, n)
+        for _ in range(calls):
+            model.sampler.step(model.module, x, cond, sched[:1], sched[1:2])
+
+
+class Registry:
+    """Loaded models by name, and the choice of a model for a request."""
+
+    def __init__(self, models: list[LoadedModel]):
+        self.models = {m.name: m for m in sorted(models, key=lambda m: (m.kind, m.grid_size, m.name))}
+
+    @classmethod
+    def load(cls, store: Path) -> "Registry":
+        models = []
+        for pt in sorted(Path(store).glob("*.pt")):
+            if not pt.with_suffix(".json").exists():
+                log.warning("skipping %s: no model card beside it", pt)
+                continue
+            models.append(load_model(pt))
+            log.info("loaded model %s", models[-1].name)
+        return cls(models)
+
+    def choose(self, model: str, height: int, width: int) -> LoadedModel:
+        """The model named ``model``, or the smallest default model of kind ``model``
+        whose grid holds a ``height`` x ``width`` maze."""
+        need = max(height, width)
+        if model in self.models:
+            m = self.models[model]
+            if m.grid_size < need:
+                raise ServiceError(422, "maze_too_large", f"maze is {height}x{width} but model {m.name} "
+                                   f"plans {m.grid_size}x{m.grid_size} grids", "maze")
+            return m
+        kinds = sorted({m.kind for m in self.models.values()} | set(self.models))
+        candidates = [m for m in self.models.values() if m.kind == model and m.is_default]
+        if not candidates:
+            raise ServiceError(422, "unknown_model", f"model {model!r} is not loaded; choose one of {kinds}", "model")
+        fitting = [m for m in candidates if m.grid_size >= need]
+        if not fitting:
+            sizes = sorted(m.grid_size for m in candidates)
+            raise ServiceError(422, "maze_too_large", f"maze is {height}x{width}; {model} models support "
+                               f"grids up to {sizes[-1]}x{sizes[-1]} (sizes {sizes})", "maze")
+        return min(fitting, key=lambda m: m.grid_size)
