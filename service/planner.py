@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from genplanner.astar import astar
 from genplanner.maze import Maze
-from genplanner.metrics import PlanMetrics, evaluate_plan, path_cells
+from genplanner.metrics import PlanMetrics, path_cells
+from genplanner.verifier import best_of
 from genplanner.samplers import initial_noise
 
 from .batcher import Batcher, DeadlineExceeded, Overloaded, ShuttingDown
@@ -113,13 +113,10 @@ class Planner:
         """Crop every candidate back to the maze, score it, keep the best."""
         maze = job.maze
         h, w = maze.shape
-        ref = astar(maze.walls, maze.start, maze.goal)
-        shortest = None if ref is None else len(ref) - 1
         outputs = result.outputs[:, :h, :w]
-        scored = [evaluate_plan(maze, out, shortest) for out in outputs]
-        best = min(range(len(scored)), key=lambda i: scored[i].rank_key())  # first of equals
+        best, metrics, n_valid = best_of(maze, outputs)  # the shared verifier; first of equals
         traj = None if result.trajectory is None else result.trajectory[best][:, :h, :w]
-        return Plan(job, path_cells(maze, outputs[best]), scored[best], sum(m.validity for m in scored),
+        return Plan(job, path_cells(maze, outputs[best]), metrics, n_valid,
                     traj, result.queue_s, result.compute_s)
 
 
