@@ -79,16 +79,22 @@ def evaluate(kind, module, arrays, steps, limit, samples: int = 1, seed: int = 0
         res, valid_any = [], 0
         g = torch.Generator().manual_seed(seed)
         from genplanner.samplers import sample
+        per_call = max(1, 96 // samples)  # mazes per batch: all K candidates of a maze in one call
         with torch.inference_mode():
-            for i in range(n):
-                cond = conditions(arrays, slice(i, i + 1)).repeat(samples, 1, 1, 1)
+            for i0 in range(0, n, per_call):
+                idx = slice(i0, min(n, i0 + per_call))
+                cond = conditions(arrays, idx).repeat_interleave(samples, dim=0)
                 x, _ = sample(kind, module, cond, steps, g)
-                maze = Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
-                _, best, n_valid = best_of(maze, x[:, 0].numpy(), int(arrays["length"][i]))
-                res.append(best)
-                valid_any += n_valid > 0
+                x = x[:, 0].numpy().reshape(-1, samples, *x.shape[2:])
+                for j, i in enumerate(range(idx.start, idx.stop)):
+                    maze = Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
+                    _, best, n_valid = best_of(maze, x[j], int(arrays["length"][i]))
+                    res.append(best)
+                    valid_any += n_valid > 0
     row = summarize(res)
     row.update(steps=steps, samples=samples, seconds=round(time.time() - t0, 1))
+    if valid_any is not None:
+        row["any_valid"] = 100.0 * valid_any / n
     return row
 
 
