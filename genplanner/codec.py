@@ -27,6 +27,8 @@ from PIL import Image
 
 from .maze import Maze, MazeError
 
+MAX_CELL_PX = 64  # largest cell size encode_png draws
+
 GRID_CHARS = "#.SG*"
 FREE, WALL, START, GOAL = 0, 1, 2, 3
 COLOURS = {"free": (255, 255, 255), "wall": (0, 0, 0), "start": (0, 200, 0),
@@ -115,8 +117,8 @@ def mask_matrix(maze: Maze, path: np.ndarray) -> list[list[int]]:
 def encode_png(maze: Maze, path: np.ndarray | None = None, cell_px: int = 8) -> bytes:
     """PNG of a maze with ``path`` cells (values > 0, free cells only) in blue;
     each cell is a ``cell_px``×``cell_px`` square."""
-    if not 1 <= cell_px <= 64:
-        raise MazeError(f"cell_px must be in 1..64, got {cell_px}", "cell_px")
+    if not 1 <= cell_px <= MAX_CELL_PX:
+        raise MazeError(f"cell_px must be in 1..{MAX_CELL_PX}, got {cell_px}", "cell_px")
     rgb = np.empty((*maze.shape, 3), dtype=np.uint8)
     rgb[:] = COLOURS["free"]
     rgb[maze.walls] = COLOURS["wall"]

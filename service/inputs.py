@@ -83,7 +83,8 @@ async def parse_plan_input(request: Request, schemas: Schemas, settings: Setting
         return PlanInput(maze, options, "grid", k)
     if ctype == "multipart/form-data":
         return await _parse_multipart(request, body, query, schemas, settings)
-    return _parse_json(body, query, schemas)
+    # JSON parsing and validation of a body up to MAX_BODY_BYTES can take a while: off the event loop
+    return await asyncio.to_thread(_parse_json, body, query, schemas)
 
 
 def _parse_json(body: bytes, query: dict, schemas: Schemas) -> PlanInput:

@@ -69,7 +69,8 @@ async def plan(request: Request, planner: PlannerDep, settings: SettingsDep, met
     metrics.on_plan(result)
     total_ms = 1000 * (time.monotonic() - t0)
     if _wants_png(request.headers.get("accept")):
-        png = await asyncio.to_thread(codec.encode_png, inp.maze, result.mask, inp.cell_px)
+        # drawn at the input's cell size, capped at what the encoder draws (64 px)
+        png = await asyncio.to_thread(codec.encode_png, inp.maze, result.mask, min(inp.cell_px, codec.MAX_CELL_PX))
         return Response(png, media_type="image/png", headers=_metric_headers(result, total_ms))
     return JSONResponse(_body(result, inp, total_ms).model_dump())
 

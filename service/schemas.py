@@ -13,7 +13,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from .settings import Settings
 
 Bit = Annotated[int, Field(ge=0, le=1)]
-Cell = Annotated[list[int], Field(min_length=2, max_length=2, description="[row, col]")]
+# strict: a cell is two JSON integers, not "0" or true
+Cell = Annotated[list[Annotated[int, Field(strict=True)]], Field(min_length=2, max_length=2, description="[row, col]")]
 
 
 class MazeInput(BaseModel):
