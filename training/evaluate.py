@@ -101,7 +101,13 @@ def evaluate(kind, module, arrays, steps, limit, samples: int = 1, seed: int = 0
 def run_eval(args) -> dict:
     store, out = Path(args.store), Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    data = {s: ensure_dataset(table1_config(s, args.seed, args.density), args.data_dir)["eval"] for s in SIZES}
+    sizes = tuple(getattr(args, "sizes", None) or SIZES)
+    needed = set(sizes)
+    if {"3", "4", "generalisation"} & set(args.tables):
+        needed.add(48)  # these tables are at 48x48
+    if getattr(args, "figures", False):
+        needed |= {32, 48}
+    data = {s: ensure_dataset(table1_config(s, args.seed, args.density), args.data_dir)["eval"] for s in needed}
     results: dict = {"command": "python -m training eval " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["eval"] else []),
                      "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                      "machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads",
@@ -113,7 +119,7 @@ def run_eval(args) -> dict:
         md += ["## Table 2 — CNN / DiffPlanner / FlowPlanner (single sample, card default steps; the paper used 50)\n",
                f"| Size | Model | Steps | {HEAD} |", "|" + "---|" * 11]
         t2 = {}
-        for size in SIZES:
+        for size in sizes:
             for kind in ("cnn", "diff", "flow"):
                 loaded = load_model(store, f"{kind}-{size}")
                 row = None
@@ -155,7 +161,7 @@ def run_eval(args) -> dict:
         md += ["\n## Verified best-of-8 (FlowPlanner, 10 Euler steps, 8 candidates in one batch)\n",
                f"| Size | {HEAD} |", "|" + "---|" * 9]
         tv = {}
-        for size in SIZES:
+        for size in sizes:
             loaded = load_model(store, f"flow-{size}")
             row = evaluate("flow", loaded[0], data[size], 10, args.limit, samples=8) if loaded else None
             tv[str(size)] = row
@@ -184,7 +190,7 @@ def run_eval(args) -> dict:
         from .figures import render_all
         md += ["\n## Figures\n"] + [f"![{p.stem}]({p.name})" for p in render_all(store, data, out)]
 
-    tag = "_".join(args.tables)
+    tag = "_".join(args.tables) + ("" if sizes == SIZES else "_size" + "-".join(map(str, sizes)))
     (out / f"tables_{tag}.md").write_text("\n".join(md) + "\n")
     (out / f"tables_{tag}.json").write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {out / f'tables_{tag}.md'}")
