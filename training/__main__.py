@@ -66,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     _common(e)
 
     x = sub.add_parser("export", help="TorchScript + model card into model_store/")
-    x.add_argument("checkpoints", type=Path, nargs="+", help="runs/NAME/last.pt files")
+    x.add_argument("checkpoints", type=Path, nargs="*", help="runs/NAME/last.pt files")
+    x.add_argument("--refresh-latency", action="store_true",
+                   help="only re-measure the per-call latency in every card of --store")
     x.add_argument("--store", type=Path, default=Path("model_store"))
     x.add_argument("--eval-mazes", type=int, default=None, help="score the card on the first N eval mazes (default all)")
     _common(x)
@@ -103,7 +105,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     if args.cmd == "export":
-        from .export import export
+        from .export import export, refresh_latency
+        if args.refresh_latency:
+            print("\n".join(refresh_latency(args.store)))
+            return 0
         for ck in args.checkpoints:
             out = export(ck, args.store, args.data_dir, eval_mazes=args.eval_mazes)
             card = json.loads(out.with_suffix(".json").read_text())

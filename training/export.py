@@ -97,3 +97,22 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
     tmp_model.replace(out)
     tmp_card.replace(out.with_suffix(".json"))
     return out
+
+
+def refresh_latency(store: Path) -> list[str]:
+    """Re-measure latency_ms_per_call in every card of the store (same model
+    file, so sha256 and metrics stay); run it on an otherwise idle machine."""
+    lines = []
+    for card_path in sorted(Path(store).glob("*.json")):
+        card = json.loads(card_path.read_text())
+        module = torch.jit.load(str(card_path.with_suffix(".pt"))).eval()
+        size = card["grid_size"]
+        card["latency_ms_per_call"] = {"batch_1": round(call_latency_ms(module, size, 1, repeats=9), 2),
+                                       "batch_64": round(call_latency_ms(module, size, 64), 2),
+                                       "threads": torch.get_num_threads(),
+                                       "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        tmp = card_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(card, indent=2) + "\n")
+        tmp.replace(card_path)
+        lines.append(f"{card['name']}: {card['latency_ms_per_call']}")
+    return lines
