@@ -16,20 +16,17 @@ running step, and a graceful shutdown with one request in flight.  Here:
 from __future__ import annotations
 
 import asyncio
-import socket
 import time
 from pathlib import Path
 
 import anyio
 import httpx
 import pytest
-import uvicorn
-from svc_helpers import gate_model, metric, running, settings, until
+from svc_helpers import gate_model, metric, running, settings, until, loopback_server
 
 from genplanner import codec
 from genplanner.astar import astar
 from service import create_app
-from service.__main__ import DrainingServer
 
 pytestmark = pytest.mark.anyio
 MAZE = ["S....#..", ".###.#..", "...#...G"]
@@ -103,17 +100,7 @@ async def test_deadline_passing_in_the_queue_gives_504_and_the_rows_never_run(ex
 async def test_drain_with_many_requests_in_flight_completes_all_of_them(exact_store):
     n = 8
     app = create_app(settings(exact_store, max_batch_rows=4, max_queue_rows=64))
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    config = uvicorn.Config(app, lifespan="on", log_level="warning", access_log=False, timeout_graceful_shutdown=20)
-    server = DrainingServer(config, app)
-    serving = asyncio.ensure_future(server.serve(sockets=[sock]))
-    try:
-        with anyio.fail_after(30):
-            while not server.started:
-                assert not serving.done(), "server failed to start"
-                await asyncio.sleep(0.01)
+    async with loopback_server(app, graceful_s=20) as (server, port, serving):
         gate = gate_model(app, "flow-8")
         clients = [httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=30) for _ in range(n)]
         try:
@@ -130,8 +117,4 @@ async def test_drain_with_many_requests_in_flight_completes_all_of_them(exact_st
         assert [r.status_code for r in answers] == [200] * n
         assert all(r.json()["path"] == ROUTE and r.json()["seed"] == i for i, r in enumerate(answers))
         with anyio.fail_after(30):
-            await serving
-    finally:
-        if not serving.done():
-            server.should_exit = server.force_exit = True
             await serving

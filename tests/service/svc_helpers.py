@@ -135,3 +135,36 @@ async def until(predicate, timeout: float = 20.0) -> None:
     with anyio.fail_after(timeout):
         while not predicate():
             await anyio.sleep(0.002)
+
+
+@asynccontextmanager
+async def loopback_server(app, graceful_s: float = 10.0):
+    """A real uvicorn (DrainingServer) for ``app`` on a free 127.0.0.1 port.
+
+    Yields (server, port, serving) once it has started; on exit it forces the
+    server down if the test did not already wait for it to finish."""
+    import asyncio
+    import socket
+
+    import anyio
+    import uvicorn
+
+    from service.__main__ import DrainingServer
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    config = uvicorn.Config(app, lifespan="on", log_level="warning", access_log=False,
+                            timeout_graceful_shutdown=graceful_s)
+    server = DrainingServer(config, app)
+    serving = asyncio.ensure_future(server.serve(sockets=[sock]))
+    try:
+        with anyio.fail_after(30):
+            while not server.started:
+                assert not serving.done(), "server failed to start"
+                await asyncio.sleep(0.01)
+        yield server, port, serving
+    finally:
+        if not serving.done():
+            server.should_exit = server.force_exit = True
+            await serving

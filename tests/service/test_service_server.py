@@ -4,34 +4,21 @@ from __future__ import annotations
 
 import asyncio
 import json
-import socket
 
 import anyio
 import httpx
 import pytest
-import uvicorn
-from svc_helpers import MAZE, gate_model, metric, settings, until
+from svc_helpers import MAZE, gate_model, metric, settings, until, loopback_server
 
 from genplanner import codec
 from service import create_app
-from service.__main__ import DrainingServer
 
 pytestmark = pytest.mark.anyio
 
 
 async def test_real_server_round_trip_disconnect_and_shutdown(store):
     app = create_app(settings(store))
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    config = uvicorn.Config(app, lifespan="on", log_level="warning", access_log=False, timeout_graceful_shutdown=10)
-    server = DrainingServer(config, app)
-    serving = asyncio.ensure_future(server.serve(sockets=[sock]))
-    try:
-        with anyio.fail_after(30):
-            while not server.started:
-                assert not serving.done(), "server failed to start"
-                await asyncio.sleep(0.01)
+    async with loopback_server(app, graceful_s=10) as (server, port, serving):
         async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=20) as client:
             # a round trip, JSON in and PNG out
             r = await client.post("/plan", json={"maze": {"grid": MAZE}, "seed": 1}, headers={"accept": "image/png"})
@@ -69,8 +56,4 @@ async def test_real_server_round_trip_disconnect_and_shutdown(store):
             gate.open()
             assert (await in_flight).status_code == 200
         with anyio.fail_after(30):
-            await serving
-    finally:
-        if not serving.done():
-            server.should_exit = server.force_exit = True
             await serving
