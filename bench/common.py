@@ -129,6 +129,14 @@ class Server:
         self.stop()
         raise RuntimeError(f"{self.name} not ready after {ready_timeout_s} s:\n{tail}")
 
+    def cpu_seconds(self) -> float | None:
+        """User + system CPU time the server process has used so far (Linux /proc)."""
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, AttributeError, IndexError):
+            return None
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def log_tail(self, n: int = 40) -> str:
         if self.log_path is None or not self.log_path.exists():
             return ""

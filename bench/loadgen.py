@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import contextlib
 import json
+import ssl
 import sys
 import time
 from urllib.parse import urlsplit
@@ -45,10 +47,19 @@ async def run(spec: dict) -> dict:
     answered: set[int] = set()
     state = {"issued": 0, "window": None, "stop": False}
     t0 = time.monotonic()
-    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
+    # one single-connection client per worker: a closed-loop client needs no pool, and
+    # httpx's shared pool costs O(connections) CPU per request (at 128 clients the
+    # load generator then used a whole core by itself, measured)
+    limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
+    timeout = float(spec.get("timeout_s", 300))
+    tls = ssl.create_default_context()  # plain http here; one context instead of one per client
 
-    async with httpx.AsyncClient(limits=limits, timeout=float(spec.get("timeout_s", 300))) as client:
+    async with contextlib.AsyncExitStack() as stack:
+        pool = [await stack.enter_async_context(httpx.AsyncClient(limits=limits, timeout=timeout, verify=tls))
+                for _ in range(clients)]
+
         async def worker(w: int) -> None:
+            client = pool[w]
             j = 0
             while not state["stop"] and state["issued"] < max_requests:
                 state["issued"] += 1
@@ -73,8 +84,10 @@ async def run(spec: dict) -> dict:
                 if state["window"] is None and now - t0 >= warmup and (
                         len(answered) == clients or now - t0 >= max_warmup):
                     state["window"] = (now, now + duration)
+                    state["cpu0"] = time.process_time()
                 if state["window"] is not None and now >= state["window"][1]:
                     state["stop"] = True
+                    state["cpu1"] = time.process_time()
                     return
                 if state["issued"] >= max_requests and state["window"] is None:
                     state["window"] = (now, now)  # count-bounded before the window opened
@@ -113,7 +126,9 @@ async def run(spec: dict) -> dict:
             "latencies_ms": sorted(lat),
             "server_ms": {"queue": mean("queue"), "compute": mean("compute"), "total": mean("total")},
             "valid_fraction": (sum(bool(t.get("validity")) for t in timings) / len(timings)) if timings else None,
-            "steady": len(answered) == clients, "wall_s": time.monotonic() - t0}
+            "steady": len(answered) == clients, "wall_s": time.monotonic() - t0,
+            # the load generator's own CPU seconds inside the window (it shares the CPUs with the server)
+            "cpu_window_s": (state["cpu1"] - state["cpu0"]) if "cpu1" in state else None}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -31,6 +31,7 @@ import argparse
 import base64
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -102,14 +103,19 @@ def run_load(server: Server, model: str, bodies: list[bytes], clients: int, args
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
         json.dump(spec, f)
     before = scrape(server.url)
+    cpu0, kids0 = server.cpu_seconds(), resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         out = subprocess.run([sys.executable, str(ROOT / "bench" / "loadgen.py"), f.name], capture_output=True,
                              text=True, timeout=args.max_warmup + args.duration + 900, cwd=ROOT)
     finally:
         os.unlink(f.name)
+    cpu1, kids1 = server.cpu_seconds(), resource.getrusage(resource.RUSAGE_CHILDREN)
     if out.returncode != 0:
         raise RuntimeError(f"loadgen failed:\n{out.stderr[-3000:]}")
     res = json.loads(out.stdout.strip().splitlines()[-1])
+    # where the 2 CPUs went during the run (the loadgen shares them with the server)
+    res["cpu_s"] = {"server": None if cpu0 is None or cpu1 is None else round(cpu1 - cpu0, 2),
+                    "loadgen": round(kids1.ru_utime + kids1.ru_stime - kids0.ru_utime - kids0.ru_stime, 2)}
     wait_idle(server.url)  # requests cut off at the end leave rows to drop
     after = scrape(server.url)
     lat = res.pop("latencies_ms")
@@ -383,7 +389,8 @@ def report(results, args) -> str:
          f"- **Servers**: two `python -m service` processes from the same store, GENPLANNER_THREADS="
          f"{args.threads}, MAX_BATCH_ROWS={BATCH_ON} (batching on) and {BATCH_OFF} (off), MAX_WAIT_MS="
          f"{'2 (default)' if args.max_wait_ms is None else f'{args.max_wait_ms:g}'}, MAX_QUEUE_ROWS=8192; "
-         f"the load generator (`bench/loadgen.py`, httpx, closed loop) runs in its own process on the same "
+         f"the load generator (`bench/loadgen.py`, httpx, closed loop, one single-connection client per "
+         f"simulated client) runs in its own process on the same "
          f"{m['logical_cpus']} CPUs, so client CPU time is part of what is measured.",
          f"- **Runs**: {args.steps} sampler steps per plan, one JSON grid request per plan (seeded), a pool of "
          f"{args.mazes} Table-1 eval mazes per size; each setting: warm-up until every client had an answer "
@@ -452,9 +459,10 @@ def report(results, args) -> str:
     L += ["", "Where the time of one request goes (batching on, means over the window, ms): `queue` = submit to "
           "first model call, `compute` = first to last model call (the sampler), `service` = the rest inside "
           "the service (parsing, padding, A* and scoring of the K candidates, the answer), `client + HTTP` = "
-          "client latency minus the service's total.", "",
-          "| model | clients | client latency | queue | compute | service | client + HTTP |",
-          "|---|---|---|---|---|---|---|"]
+          "client latency minus the service's total. CPU, in cores busy: `server` = the server process over the "
+          "whole run (warm-up included), `loadgen` = the load generator inside the window.", "",
+          "| model | clients | client latency | queue | compute | service | client + HTTP | server CPU | "
+          "loadgen CPU |", "|---|---|---|---|---|---|---|---|---|"]
     for name in results["models"]:
         for c in args.clients:
             r = _load(results, name, "on", c)
@@ -462,8 +470,13 @@ def report(results, args) -> str:
             if not s or s["total"] is None:
                 continue
             svc = s["total"] - s["queue"] - s["compute"]
+            cpu = r.get("cpu_s") or {}
+            server_cores = cpu["server"] / r["wall_s"] if cpu.get("server") is not None and r.get("wall_s") else None
+            gen_cores = r["cpu_window_s"] / r["window_s"] if r.get("cpu_window_s") is not None and r["window_s"] \
+                else None
             L.append(f"| {name} | {c} | {fmt(r['latency_ms']['mean'])} | {fmt(s['queue'])} | {fmt(s['compute'])} | "
-                     f"{fmt(svc, 2)} | {fmt(r['latency_ms']['mean'] - s['total'], 2)} |")
+                     f"{fmt(svc, 2)} | {fmt(r['latency_ms']['mean'] - s['total'], 2)} | {fmt(server_cores, 2)} | "
+                     f"{fmt(gen_cores, 2)} |")
 
     L += ["", "## Best-of-K", "", f"Batching on, {args.steps} steps; a request of K samples is K rows. "
           "`valid` = share of answers whose chosen candidate is valid.", "",

@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # A time-boxed training chain on the CPU, exporting each model as it ends.
 # Usage: THREADS=1 bash scripts/train_chain.sh LOG SPEC...
-#   SPEC = NAME:MINUTES[:INIT]   e.g. flow-32:25:runs/flow-16/last.pt
+#   SPEC = NAME:MINUTES[:STEPS[:COOLDOWN[:INIT]]]   e.g. flow-32:60:6300:1200:runs/flow-16/last.pt
+#   STEPS is the total step count (default: run until MINUTES); COOLDOWN the
+#   length of the final linear lr decay (train --cooldown; set STEPS so that the
+#   run reaches it within MINUTES).
 #   A NAME whose runs/NAME/last.pt exists is resumed exactly (--resume), else it
 #   starts from INIT (the size curriculum: 16 from 8, 32 from 16, 48 from 32).
 # One thread per chain: on 2 cores, two 1-thread chains beat one 2-thread chain,
@@ -10,9 +13,9 @@ set -u
 log=$1; shift
 threads=${THREADS:-1}
 for spec in "$@"; do
-  IFS=: read -r name minutes init <<< "$spec"
+  IFS=: read -r name minutes steps cooldown init <<< "$spec"
   kind=${name%%-*}; size=${name#*-}; size=${size%%-*}
-  args=(--model "$kind" --size "$size" --steps 1000000 --ema-decay 0.995 --max-minutes "$minutes"
+  args=(--model "$kind" --size "$size" --steps "${steps:-1000000}" --cooldown "${cooldown:-0}" --ema-decay 0.995 --max-minutes "$minutes"
         --threads "$threads" --no-progress)
   if [ -f "runs/$name/last.pt" ]; then args+=(--resume); elif [ -n "$init" ]; then args+=(--init "$init"); fi
   echo "== $(date +%T) $name for $minutes min: ${args[*]}" >> "$log"

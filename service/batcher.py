@@ -66,7 +66,7 @@ class Job:
 
     model: object  # a registry.LoadedModel (name, kind, sampler, module)
     cond: torch.Tensor  # (1, 3, H, W)
-    sched: torch.Tensor  # (steps + 1,)
+    sched: list[float]  # (steps + 1) sampler times, as Python floats (no tensor op per row per step)
     rows: int
     deadline: float | None  # time.monotonic() seconds
     trajectory: bool
@@ -91,7 +91,7 @@ class Job:
 class Row:
     job: Job
     index: int
-    x: torch.Tensor  # (1, 1, H, W) current sampler state
+    x: torch.Tensor  # (1, H, W) current sampler state
     k: int = 0  # steps done
 
 
@@ -143,7 +143,7 @@ class Batcher:
         cond = cond.reshape(1, *cond.shape[-3:]).float()
         if x.dim() != 4 or x.shape[1] != 1 or x.shape[2:] != cond.shape[2:]:
             raise ValueError(f"x must be (K, 1, {cond.shape[2]}, {cond.shape[3]}), got {tuple(x.shape)}")
-        job = Job(model, cond, model.sampler.schedule(steps), int(x.shape[0]), deadline, trajectory)
+        job = Job(model, cond, model.sampler.schedule(steps).tolist(), int(x.shape[0]), deadline, trajectory)
         job.outputs, job.trajs, job.remaining = [None] * job.rows, [[] for _ in range(job.rows)], job.rows
         with self._cv:
             if self._closing:
@@ -151,7 +151,7 @@ class Batcher:
             if len(self._pending) + job.rows > self.max_queue_rows:
                 raise Overloaded(f"{len(self._pending)} rows are queued; {job.rows} more would pass "
                                  f"the limit of {self.max_queue_rows}")
-            self._pending.extend(Row(job, i, x[i:i + 1].float()) for i in range(job.rows))
+            self._pending.extend(Row(job, i, xi) for i, xi in enumerate(x.float().unbind(0)))
             self._cv.notify_all()
         return job
 
@@ -250,10 +250,12 @@ class Batcher:
         for r in rows:
             if r.job.started is None:
                 r.job.started = t0
-        x = torch.cat([r.x for r in rows])
+        # O(1) tensor ops per step, whatever the batch: every torch call releases and
+        # re-takes the GIL, which the event loop holds most of the time under load
+        x = torch.stack([r.x for r in rows])
         cond = torch.cat([r.job.cond for r in rows])
-        t = torch.stack([r.job.sched[r.k] for r in rows])
-        t_next = torch.stack([r.job.sched[r.k + 1] for r in rows])
+        t = torch.tensor([r.job.sched[r.k] for r in rows])
+        t_next = torch.tensor([r.job.sched[r.k + 1] for r in rows])
         try:
             x_next, x0_hat = model.sampler.step(model.module, x, cond, t, t_next)
         except Exception as exc:  # a model bug: fail these requests, keep serving others
@@ -268,12 +270,14 @@ class Batcher:
             return
         if self.on_step:  # before any future resolves, so a finished request's steps are all counted
             self.on_step(model.name, len(rows), time.monotonic() - t0)
+        xs = x_next.unbind(0)  # (1, H, W) views, one op
+        x0s = x0_hat[:, 0].unbind(0) if any(r.job.trajectory for r in rows) else None
         with self._cv:
             done = set()
             for i, r in enumerate(rows):
-                r.x, r.k = x_next[i:i + 1], r.k + 1
-                if r.job.trajectory:
-                    r.job.trajs[r.index].append(x0_hat[i, 0])
+                r.x, r.k = xs[i], r.k + 1
+                if x0s is not None and r.job.trajectory:
+                    r.job.trajs[r.index].append(x0s[i])
                 if r.k == r.job.steps:
                     done.add(r)
                     self._finish_row(r)
@@ -283,7 +287,7 @@ class Batcher:
 
     def _finish_row(self, r: Row) -> None:
         job = r.job
-        job.outputs[r.index] = r.x[0, 0]
+        job.outputs[r.index] = r.x[0]
         job.remaining -= 1
         if job.remaining == 0:
             end = time.monotonic()

@@ -1,4 +1,4 @@
-"""``python -m training {data,train,eval,export,figures} ...`` — see README."""
+"""``python -m training {data,train,eval,export,curves} ...`` — see README."""
 from __future__ import annotations
 
 import argparse
@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--lr", type=float, default=1e-3)
     t.add_argument("--ema-decay", type=float, default=0.999)
     t.add_argument("--warmup", type=int, default=200)
+    t.add_argument("--cooldown", type=int, default=0,
+                   help="decay the lr linearly to 0 over the last N steps before --steps")
     t.add_argument("--augment", action="store_true", help="random dihedral transform per batch")
     t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
@@ -73,8 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     x.add_argument("--eval-mazes", type=int, default=None, help="score the card on the first N eval mazes (default all)")
     _common(x)
 
+    c = sub.add_parser("curves", help="learning curves (validity vs CPU-hours) from the model cards")
+    c.add_argument("--store", type=Path, default=Path("model_store"))
+    c.add_argument("--out", type=Path, default=Path("docs/results/learning_curves.md"))
+
     args = ap.parse_args(argv)
-    if args.threads:
+    if getattr(args, "threads", None):
         torch.set_num_threads(args.threads)
 
     if args.cmd == "data":
@@ -92,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
                      if v is not None}
         mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
         tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
-                           warmup=args.warmup, ema_decay=args.ema_decay, seed=args.train_seed,
+                           warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay, seed=args.train_seed,
                            augment=args.augment, precision=args.precision, eval_every=args.eval_every,
                            ckpt_every=args.ckpt_every)
         run = RunConfig(table1_config(args.size, args.seed, args.density), mcfg, tcfg)
@@ -114,6 +120,11 @@ def main(argv: list[str] | None = None) -> int:
             card = json.loads(out.with_suffix(".json").read_text())
             print(f"{out}: validity {card['eval']['validity']:.1f}% single-path {card['eval']['single_path']:.1f}% "
                   f"({card['eval']['n']} mazes, {card['default_steps']} steps)")
+        return 0
+
+    if args.cmd == "curves":
+        from .curves import write
+        print(write(args.store, args.out))
         return 0
 
     if args.cmd == "eval":

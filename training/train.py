@@ -41,6 +41,7 @@ class TrainConfig:
     lr: float = 1e-3
     weight_decay: float = 0.0
     warmup: int = 200
+    cooldown: int = 0  # linear lr decay to 0 over the last `cooldown` steps before `steps`
     ema_decay: float = 0.999
     grad_clip: float = 1.0
     seed: int = 0
@@ -78,6 +79,15 @@ def use_bf16(precision: str, device: torch.device) -> bool:
     return precision == "bf16"
 
 
+def lr_at(tc: TrainConfig, step: int, warmup_from: int = 0) -> float:
+    """Warm-up / stable / linear cool-down ("WSD"): a stable run can be continued
+    later with a larger ``steps``, and the cool-down is just its last stretch."""
+    scale = min(1.0, (step - warmup_from + 1) / tc.warmup) if tc.warmup else 1.0
+    if tc.cooldown:
+        scale = min(scale, max(0.0, (tc.steps - step) / tc.cooldown))
+    return tc.lr * scale
+
+
 def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
     return torch.Generator().manual_seed((seed * 1_000_003 + step) * 131 + rank)
 
@@ -110,7 +120,9 @@ def save_checkpoint(path: Path, run: RunConfig, st: State) -> None:
 def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
     """(state_dict, card) of an exported TorchScript model."""
     card = json.loads(store_file.with_suffix(".json").read_text())
-    return torch.jit.load(str(store_file), map_location="cpu").state_dict(), card
+    weights = torch.jit.load(str(store_file), map_location="cpu").state_dict()
+    # TorchScript keeps non-persistent buffers (UNet.cond_keep, rebuilt from the config) in its state_dict
+    return {k: v for k, v in weights.items() if k != "cond_keep"}, card
 
 
 def _ddp_setup() -> tuple[int, int]:
@@ -200,7 +212,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
             x0, cond = dihedral(x0, k), dihedral(cond, k)
         x0 = x0.to(device).contiguous(memory_format=torch.channels_last)
         cond = cond.to(device).contiguous(memory_format=torch.channels_last)
-        lr = tc.lr * min(1.0, (st.step - warmup_from + 1) / tc.warmup) if tc.warmup else tc.lr
+        lr = lr_at(tc, st.step, warmup_from)
         for group in opt.param_groups:
             group["lr"] = lr
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):

@@ -71,3 +71,20 @@ def test_export_card_hash_and_scripted_equals_eager(kind, conditioning, tmp_path
     scripted_sd = loaded.state_dict()
     assert not all(torch.equal(sd["model"][k], v) for k, v in sd["ema"].items())
     assert all(torch.equal(scripted_sd[k], v) for k, v in sd["ema"].items())
+
+
+@pytest.mark.parametrize("how", ["resume", "init"])
+def test_training_restarts_from_an_exported_model(how, tmp_path, data_dir):
+    """A later session continues a committed model: --resume with no runs/ checkpoint
+    (warm restart from model_store/) and --init from an exported file both load its weights."""
+    run = tiny_run("flow", steps=3)
+    train(run, tmp_path / "run", data_dir, progress=False)
+    out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
+    exported = torch.jit.load(str(out)).state_dict()
+    longer = replace(run, train=replace(run.train, steps=4, lr=0.0))  # lr 0: the weights stay as loaded
+    kw = dict(resume=True, store_file=out) if how == "resume" else dict(init=out)
+    st = train(longer, tmp_path / "next", data_dir, progress=False, **kw)
+    assert st.step == 4
+    assert all(torch.equal(st.model.state_dict()[k], v) for k, v in exported.items() if k != "cond_keep")
+    card = json.loads(out.with_suffix(".json").read_text())
+    assert st.train_seconds >= card["training"]["seconds"]  # the parent's compute is counted

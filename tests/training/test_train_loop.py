@@ -131,3 +131,17 @@ def test_dihedral_group():
     assert len({tuple(im.flatten().tolist()) for im in images}) == 8  # eight distinct symmetries
     for im in images:  # each is a permutation of the cells, the same for every channel
         assert sorted(im.flatten().tolist()) == sorted(x.flatten().tolist())
+
+
+def test_lr_schedule_warmup_stable_cooldown():
+    from training.train import lr_at
+    tc = tiny_run("flow", steps=100, warmup=10, cooldown=20, lr=1.0).train
+    assert lr_at(tc, 0) == pytest.approx(0.1)
+    assert lr_at(tc, 9) == pytest.approx(1.0)
+    assert lr_at(tc, 50) == 1.0
+    assert lr_at(tc, 90) == pytest.approx(0.5)
+    assert lr_at(tc, 99) == pytest.approx(0.05)
+    assert lr_at(tc, 100) == 0.0
+    # a warm restart warms up again from its own start, and cooldown=0 means none
+    assert lr_at(tc, 60, warmup_from=60) == pytest.approx(0.1)
+    assert lr_at(replace(tc, cooldown=0), 99) == 1.0

@@ -1,0 +1,50 @@
+"""Learning curves (held-out validity vs compute) from the model cards.
+
+Every exported card keeps its run's ``training.history``: one row per periodic
+evaluation (step, cumulative training seconds including curriculum parents,
+held-out validity / single-path on the first ``eval_mazes`` eval mazes, 10
+sampler steps) and an ``init_from`` row where a curriculum parent was loaded.
+This renders them as one markdown table per model.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def curve_rows(card: dict) -> list[dict]:
+    """The card's evaluation rows (init rows dropped), in step order."""
+    hist = (card.get("training") or {}).get("history") or []
+    return sorted((h for h in hist if "step" in h and "validity" in h), key=lambda h: (h["seconds"], h["step"]))
+
+
+def render(store: Path, names: list[str] | None = None) -> str:
+    cards = {p.stem: json.loads(p.read_text()) for p in sorted(Path(store).glob("*.json"))}
+    names = names or sorted(cards, key=lambda n: (cards[n].get("kind", ""), int(cards[n].get("grid_size", 0))))
+    out = ["# Learning curves", "",
+           "Held-out validity during training (first `eval_mazes` eval mazes of the Table-1 split, 10 sampler "
+           "steps, EMA weights), from each card's `training.history`; written by `python -m training curves`. "
+           "CPU-hours = wall seconds × threads / 3600, counting the curriculum parents' compute; "
+           "pauses and the periodic evaluations are included.", ""]
+    for name in names:
+        card = cards.get(name)
+        if card is None:
+            continue
+        tr = card.get("training") or {}
+        threads = tr.get("threads") or 1
+        parents = [h["init_from"] for h in tr.get("history") or [] if "init_from" in h]
+        out += [f"## {name}", "",
+                f"{tr.get('steps', '?')} steps, {tr.get('cpu_hours', '?')} CPU-hours"
+                + (f"; curriculum: started from `{parents[0]}`" if parents else ""), "",
+                "| step | CPU-hours | loss | validity % | single-path % |", "|---|---|---|---|---|"]
+        for h in curve_rows(card):
+            out.append(f"| {h['step']} | {h['seconds'] * threads / 3600:.3f} | {h.get('loss', float('nan')):.4f} "
+                       f"| {h['validity']:.1f} | {h['single_path']:.1f} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def write(store: Path, out: Path, names: list[str] | None = None) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(render(store, names))
+    return out
