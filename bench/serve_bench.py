@@ -349,22 +349,45 @@ def served_vs_floor(results, model: str, clients: int) -> dict | None:
             "raw_call_ms": fl["step_ms"][b]}
 
 
+def floor_bounds(results, model: str) -> dict:
+    """The same ratios for the raw model calls alone (the compute floor), i.e. what
+    the targets would read with a zero-overhead server: ``batching_max`` = best raw
+    batch plans/s / batch-1 plans/s; ``latency_min`` = raw step(8) / step(1) (eight
+    plans sharing every step vs a lone one).  Not strict bounds: the server's fixed
+    per-request overhead can push a measured ratio past them either way."""
+    fl = results["floor"].get(model)
+    if not fl:
+        return {}
+    pps, ms = fl["plans_per_s"], fl["step_ms"]
+    out = {}
+    if "1" in pps:
+        out["batching_max"] = max(pps.values()) / pps["1"]
+    if "1" in ms and "8" in ms:
+        out["latency_min"] = ms["8"] / ms["1"]
+    return out
+
+
 def targets(results, args) -> list[dict]:
     out = []
     for model in results["models"]:
+        bounds = floor_bounds(results, model)
         for c in [c for c in args.clients if c >= 32]:
             a, b = _load(results, model, "on", c), _load(results, model, "off", c)
             if a and b and a["throughput_rps"] and b["throughput_rps"]:
                 ratio = a["throughput_rps"] / b["throughput_rps"]
+                bound = bounds.get("batching_max")
                 out.append({"target": f"batching on >= {TARGET_RATIO:g}x off at {c} clients", "model": model,
-                            "value": f"{ratio:.2f}x", "verdict": "met" if ratio >= TARGET_RATIO else "not met"})
+                            "value": f"{ratio:.2f}x", "verdict": "met" if ratio >= TARGET_RATIO else "not met",
+                            "bound": None if bound is None else f"best batch / batch 1 = {bound:.2f}x"})
         one, eight = _load(results, model, "on", 1), _load(results, model, "on", 8)
         if one and eight and one["latency_ms"]["p50"] and eight["latency_ms"]["p99"]:
             x = eight["latency_ms"]["p99"] / one["latency_ms"]["p50"]
+            bound = bounds.get("latency_min")
             out.append({"target": f"p99 at 8 clients <= {TARGET_P99_X:g}x p50 at 1 client (batching on)",
                         "model": model, "value": f"{eight['latency_ms']['p99']:.0f} ms / "
                                                  f"{one['latency_ms']['p50']:.0f} ms = {x:.2f}x",
-                        "verdict": "met" if x <= TARGET_P99_X else "not met"})
+                        "verdict": "met" if x <= TARGET_P99_X else "not met",
+                        "bound": None if bound is None else f"step(8) / step(1) = {bound:.2f}x"})
         top = max(args.clients)
         f = served_vs_floor(results, model, top)
         if f:
@@ -409,9 +432,14 @@ def report(results, args) -> str:
     if missing:
         L += [""] + [f"- skipped: {n}" for n in missing]
 
-    L += ["", "## Targets", "", "| target | model | measured | verdict |", "|---|---|---|---|"]
+    L += ["", "## Targets", "",
+          "`raw model calls`: the same ratio for the raw model calls alone (the compute floor below), i.e. "
+          "what a zero-overhead server would measure: the best raw batch's plans/s over batch 1's, and the raw "
+          "batch-8 step over the batch-1 step (8 plans share every step). Where it misses the target too, this "
+          "CPU's compute scaling rules the target out, not the server.", "",
+          "| target | model | measured | verdict | raw model calls |", "|---|---|---|---|---|"]
     for t in results["targets"]:
-        L.append(f"| {t['target']} | {t['model']} | {t['value']} | **{t['verdict']}** |")
+        L.append(f"| {t['target']} | {t['model']} | {t['value']} | **{t['verdict']}** | {t.get('bound') or '-'} |")
 
     L += ["", "## Throughput and latency: batching on vs off", "",
           "Latencies in ms, client side (connection, JSON, queue and sampling). `batch` = mean rows per model "
