@@ -2,6 +2,7 @@
 # A time-boxed training chain on the CPU, exporting each model as it ends.
 # Usage: THREADS=1 bash scripts/train_chain.sh LOG SPEC...
 #   SPEC = NAME:MINUTES[:STEPS[:COOLDOWN[:INIT]]]   e.g. flow-32:60:6300:1200:runs/flow-16/last.pt
+#   NAME = KIND-SIZE[-CONDITIONING] (Table 3 ablations: flow-48-none, -start_goal, -walls)
 #   STEPS is the total step count (default: run until MINUTES); COOLDOWN the
 #   length of the final linear lr decay (train --cooldown; set STEPS so that the
 #   run reaches it within MINUTES).
@@ -14,8 +15,9 @@ log=$1; shift
 threads=${THREADS:-1}
 for spec in "$@"; do
   IFS=: read -r name minutes steps cooldown init <<< "$spec"
-  kind=${name%%-*}; size=${name#*-}; size=${size%%-*}
-  args=(--model "$kind" --size "$size" --steps "${steps:-1000000}" --cooldown "${cooldown:-0}" --ema-decay 0.995 --max-minutes "$minutes"
+  kind=${name%%-*}; size=${name#*-}; cond=${size#*-}; size=${size%%-*}
+  [ "$cond" = "$size" ] && cond=all  # NAME = KIND-SIZE[-CONDITIONING], e.g. flow-48-walls
+  args=(--model "$kind" --size "$size" --conditioning "$cond" --steps "${steps:-1000000}" --cooldown "${cooldown:-0}" --ema-decay 0.995 --max-minutes "$minutes"
         --threads "$threads" --no-progress)
   if [ -f "runs/$name/last.pt" ]; then args+=(--resume); elif [ -n "$init" ]; then args+=(--init "$init"); fi
   echo "== $(date +%T) $name for $minutes min: ${args[*]}" >> "$log"

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Rebuild every table in docs/results/ from the committed models, in two
+# 1-thread lanes (two 1-thread processes beat one 2-thread one on this CPU),
+# then the learning curves.  ~12 minutes on 2 cores.  Usage: bash scripts/eval_all.sh [LOG]
+set -eu
+log=${1:-/dev/stdout}
+{
+  python3 -m training eval --tables 2 --sizes 8 16 32 --threads 1
+  python3 -m training eval --tables verifier --sizes 8 16 32 --limit 300 --threads 1
+} >> "$log" 2>&1 &
+a=$!
+{
+  python3 -m training eval --tables 2 --sizes 48 --threads 1
+  python3 -m training eval --tables 3 4 verifier generalisation --sizes 48 --limit 100 --figures --threads 1
+} >> "$log" 2>&1 &
+b=$!
+rc=0
+wait $a || rc=$?
+wait $b || rc=$?
+python3 -m training curves >> "$log" 2>&1
+echo "eval_all done (rc $rc)" >> "$log"
+exit $rc

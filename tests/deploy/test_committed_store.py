@@ -1,0 +1,63 @@
+"""The committed model_store/ is what `python -m service` serves (README command 1):
+every model loads with the pinned torch, matches its card's sha256, and its card
+says what it is."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from genplanner.maze import Maze
+from genplanner.metrics import evaluate_plan
+from genplanner.samplers import sample
+from service.registry import Registry
+
+STORE = Path(__file__).resolve().parents[2] / "model_store"
+NAMES = sorted(p.stem for p in STORE.glob("*.pt"))
+
+
+@pytest.fixture(scope="module")
+def registry() -> Registry:
+    torch.set_num_threads(1)
+    return Registry.load(STORE)  # raises on a sha256 mismatch or a bad card
+
+
+def test_every_kind_and_size_is_committed(registry):
+    for kind in ("flow", "diff", "cnn"):
+        for size in (8, 16, 32, 48):
+            assert f"{kind}-{size}" in registry.models, f"{kind}-{size} missing from model_store/"
+    assert sorted(registry.models) == NAMES  # every .pt has its card
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_card_matches_the_model(name, registry):
+    m = registry.models[name]
+    card = json.loads((STORE / f"{name}.json").read_text())
+    kind, size = name.split("-")[:2]
+    assert (m.kind, m.grid_size) == (kind, int(size))
+    assert card["conditioning"] == (name.split("-", 2)[2] if name.count("-") == 2 else "all")
+    assert (STORE / f"{name}.pt").stat().st_size < 50 * 2**20
+    assert card["parameters"] == sum(p.numel() for p in m.module.parameters())
+    assert card["training"]["steps"] > 0 and card["eval"]["n"] > 0
+    assert {"batch_1", "batch_64"} <= set(card["latency_ms_per_call"])
+
+
+def test_the_committed_flow_8_plans_table1_mazes(registry, tmp_path):
+    """A check of the weights, not a quality measurement: on the first 20 Table-1
+    eval mazes, best-of-8 from the committed flow-8 finds a valid plan for most
+    (it measured 89% over 300 mazes with the first session's model)."""
+    from training.data import ensure_dataset, table1_config
+    from training.predict import conditions
+
+    ev = ensure_dataset(table1_config(8), tmp_path, workers=1)["eval"]
+    m = registry.models["flow-8"]
+    found = 0
+    for i in range(20):
+        maze = Maze.from_masks(ev["walls"][i], ev["start"][i], ev["goal"][i])
+        cond = conditions(ev, slice(i, i + 1)).expand(8, -1, -1, -1)
+        with torch.inference_mode():
+            x, _ = sample("flow", m.module, cond, 10, torch.Generator().manual_seed(i))
+        found += any(evaluate_plan(maze, o[0].numpy(), int(ev["length"][i])).validity for o in x)
+    assert found >= 14, f"best-of-8 valid on only {found} of 20 mazes"
