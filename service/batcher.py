@@ -250,8 +250,7 @@ class Batcher:
         for r in rows:
             if r.job.started is None:
                 r.job.started = t0
-        # O(1) tensor ops per step, whatever the batch: every torch call releases and
-        # re-takes the GIL, which the event loop holds most of the time under load
+        # one tensor op per input, not one per row (the times are Python floats)
         x = torch.stack([r.x for r in rows])
         cond = torch.cat([r.job.cond for r in rows])
         t = torch.tensor([r.job.sched[r.k] for r in rows])
