@@ -4,17 +4,13 @@ from __future__ import annotations
 
 import base64
 import json
-import sys
-from pathlib import Path
 
 import httpx
 import pytest
 from svc_helpers import MAZE, metric, settings, loopback_server
 
+from bench import loadgen
 from service import create_app
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
-import loadgen  # noqa: E402
 
 pytestmark = pytest.mark.anyio
 
