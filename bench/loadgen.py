@@ -46,7 +46,7 @@ async def run(spec: dict) -> dict:
     errors: dict[str, int] = {}
     answered: set[int] = set()
     state = {"issued": 0, "window": None, "stop": False}
-    t0 = time.monotonic()
+    t0, cpu_start = time.monotonic(), time.process_time()
     # one single-connection client per worker: a closed-loop client needs no pool, and
     # httpx's shared pool costs O(connections) CPU per request (at 128 clients the
     # load generator then used a whole core by itself, measured)
@@ -98,7 +98,7 @@ async def run(spec: dict) -> dict:
         await asyncio.wait(tasks + [ticker], return_when=asyncio.FIRST_COMPLETED)
         while not ticker.done() and not all(t.done() for t in tasks):
             await asyncio.sleep(0.01)
-        end_of_issue = time.monotonic()
+        end_of_issue, cpu_end = time.monotonic(), time.process_time()
         ticker.cancel()
         for t in tasks:  # requests in flight at the end: drop them (the server drops their rows)
             t.cancel()
@@ -108,6 +108,7 @@ async def run(spec: dict) -> dict:
     w1 = min(w1, end_of_issue)
     if w1 - w0 < 1e-3:  # count-bounded before the window opened: use the whole run
         w0, w1 = t0, end_of_issue
+        state["cpu0"], state["cpu1"] = cpu_start, cpu_end
     inside = [r for r in records if w0 <= r[1] <= w1]
     ok = [r for r in inside if r[2] == 200]
     lat = [1000 * (r[1] - r[0]) for r in ok]
@@ -128,7 +129,7 @@ async def run(spec: dict) -> dict:
             "valid_fraction": (sum(bool(t.get("validity")) for t in timings) / len(timings)) if timings else None,
             "steady": len(answered) == clients, "wall_s": time.monotonic() - t0,
             # the load generator's own CPU seconds inside the window (it shares the CPUs with the server)
-            "cpu_window_s": (state["cpu1"] - state["cpu0"]) if "cpu1" in state else None}
+            "cpu_window_s": state.get("cpu1", cpu_end) - state.get("cpu0", cpu_start)}
 
 
 def main(argv: list[str] | None = None) -> int:
