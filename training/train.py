@@ -88,6 +88,14 @@ def lr_at(tc: TrainConfig, step: int, warmup_from: int = 0) -> float:
     return tc.lr * scale
 
 
+def resume_warmup_from(tc: TrainConfig, saved: TrainConfig, step: int) -> int:
+    """Where the lr warm-up counts from on an exact resume: 0 (as if never
+    interrupted) unless the new schedule asks for a higher lr than the saved one
+    had reached -- a cooled-down run extended with more steps -- and then from
+    here, so Adam's state is not hit by a jump from ~0 to the peak lr."""
+    return step if lr_at(tc, step) > lr_at(saved, step) + 1e-12 else 0
+
+
 def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
     return torch.Generator().manual_seed((seed * 1_000_003 + step) * 131 + rank)
 
@@ -106,6 +114,7 @@ class State:
     step: int = 0
     train_seconds: float = 0.0
     history: list = field(default_factory=list)
+    warmup_from: int = 0  # the step the lr warm-up counts from (0, or a warm restart's first step)
 
 
 def save_checkpoint(path: Path, run: RunConfig, st: State) -> None:
@@ -113,7 +122,7 @@ def save_checkpoint(path: Path, run: RunConfig, st: State) -> None:
     tmp = path.with_suffix(".tmp")
     torch.save({"config": asdict(run), "model": st.model.state_dict(), "ema": st.ema.state_dict(),
                 "opt": st.opt.state_dict(), "step": st.step, "train_seconds": st.train_seconds,
-                "history": st.history}, tmp)
+                "history": st.history, "warmup_from": st.warmup_from}, tmp)
     tmp.replace(path)
 
 
@@ -169,6 +178,9 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         ema.load_state_dict(sd["ema"])
         opt.load_state_dict(sd["opt"])
         st.step, st.train_seconds, st.history = sd["step"], sd["train_seconds"], sd["history"]
+        warmup_from = resume_warmup_from(tc, TrainConfig(**sd["config"]["train"]), st.step) or sd.get("warmup_from", 0)
+        if rank == 0 and warmup_from and warmup_from == st.step:
+            print(f"resumed at step {st.step} with a higher lr than the run left off with: warming up again")
     elif resume and store_file is not None and store_file.exists():
         weights, card = load_weights_from_store(store_file)
         model.load_state_dict(weights)
@@ -190,6 +202,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         ema.load_state_dict(weights)
         st.train_seconds = prior  # curriculum: the compute of the parent counts too
         st.history = [{"init_from": str(src), "seconds": prior}]
+    st.warmup_from = warmup_from
     start_step = st.step
     # broadcast_buffers=False: the only buffer is UNet.cond_keep, a constant, and
     # syncing it each step fails under channels_last ((1,3,1,1) with two stride views)

@@ -145,3 +145,15 @@ def test_lr_schedule_warmup_stable_cooldown():
     # a warm restart warms up again from its own start, and cooldown=0 means none
     assert lr_at(tc, 60, warmup_from=60) == pytest.approx(0.1)
     assert lr_at(replace(tc, cooldown=0), 99) == 1.0
+
+
+def test_exact_resume_rewarms_only_when_the_schedule_raises_the_lr():
+    from training.train import resume_warmup_from
+    saved = tiny_run("flow", steps=100, warmup=10, cooldown=20, lr=1.0).train
+    # the same schedule (an interrupted run picked up again): no new warm-up
+    assert resume_warmup_from(saved, saved, 50) == 0
+    assert resume_warmup_from(saved, saved, 100) == 0
+    # more steps during the stable phase: the lr is unchanged, no new warm-up
+    assert resume_warmup_from(replace(saved, steps=200), saved, 50) == 0
+    # a finished, cooled-down run extended: lr would jump from 0 to the peak
+    assert resume_warmup_from(replace(saved, steps=300), saved, 100) == 100
