@@ -8,6 +8,8 @@
 #   run reaches it within MINUTES).
 #   A NAME whose runs/NAME/last.pt exists is resumed exactly (--resume), else it
 #   starts from INIT (the size curriculum: 16 from 8, 32 from 16, 48 from 32).
+# EXTRA: more train arguments for every run of the chain, e.g.
+#   EXTRA="--n-train 50000 --augment" (data beyond Table 1: the tables say so)
 # One thread per chain: on 2 cores, two 1-thread chains beat one 2-thread chain,
 # and a 2-thread torch process slows ~10x when anything else runs (measured).
 set -u
@@ -19,6 +21,8 @@ for spec in "$@"; do
   [ "$cond" = "$size" ] && cond=all  # NAME = KIND-SIZE[-CONDITIONING], e.g. flow-48-walls
   args=(--model "$kind" --size "$size" --conditioning "$cond" --steps "${steps:-1000000}" --cooldown "${cooldown:-0}" --ema-decay 0.995 --max-minutes "$minutes"
         --threads "$threads" --no-progress)
+  # shellcheck disable=SC2206  # EXTRA is split into words on purpose
+  [ -n "${EXTRA:-}" ] && args+=($EXTRA)
   if [ -f "runs/$name/last.pt" ]; then args+=(--resume); elif [ -n "$init" ]; then args+=(--init "$init"); fi
   echo "== $(date +%T) $name for $minutes min: ${args[*]}" >> "$log"
   python3 -m training train "${args[@]}" >> "$log" 2>&1

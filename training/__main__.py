@@ -40,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="decay the lr linearly to 0 over the last N steps before --steps")
     t.add_argument("--augment", action="store_true", help="random dihedral transform per batch")
     t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto")
+    t.add_argument("--n-train", type=int, default=None,
+                   help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
                    help="condition channels shown to the net (Table 3 ablation)")
     t.add_argument("--base-channels", type=int, default=None)
@@ -101,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                            warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay, seed=args.train_seed,
                            augment=args.augment, precision=args.precision, eval_every=args.eval_every,
                            ckpt_every=args.ckpt_every)
-        run = RunConfig(table1_config(args.size, args.seed, args.density), mcfg, tcfg)
+        run = RunConfig(table1_config(args.size, args.seed, args.density, args.n_train), mcfg, tcfg)
         name = args.name or f"{args.model}-{args.size}" + ("" if args.conditioning == "all" else f"-{args.conditioning}")
         st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,
                    store_file=args.store / f"{name}.pt", max_minutes=args.max_minutes,

@@ -19,7 +19,7 @@ import json
 import os
 import zipfile
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -55,10 +55,25 @@ TABLE1 = {
 }
 
 
-def table1_config(size: int, seed: int = 0, density: tuple[float, float] = (0.3, 0.3)) -> DataConfig:
+def table1_config(size: int, seed: int = 0, density: tuple[float, float] = (0.3, 0.3),
+                  n_train: int | None = None) -> DataConfig:
+    """Table 1's dataset for a size; ``n_train`` asks for more (or fewer) train
+    mazes than Table 1 has.  The eval split never changes, and because every
+    chunk of 250 mazes has its own seed, a larger train split starts with the
+    Table-1 one."""
     if size not in TABLE1:
         raise ValueError(f"no Table-1 dataset for size {size}; choose one of {sorted(TABLE1)}")
-    return DataConfig(size=size, seed=seed, density=density, **TABLE1[size])
+    kw = dict(TABLE1[size])
+    if n_train is not None:
+        if n_train < 1:
+            raise ValueError(f"n_train must be >= 1, got {n_train}")
+        kw["n_train"] = n_train
+    return DataConfig(size=size, seed=seed, density=density, **kw)
+
+
+def beyond_table1(cfg: DataConfig) -> bool:
+    """True when a dataset's train split is not Table 1's (a results table says so)."""
+    return cfg.size not in TABLE1 or cfg.n_train != TABLE1[cfg.size]["n_train"]
 
 
 def parse_density(text: str) -> tuple[float, float]:
@@ -151,18 +166,31 @@ def load_npz(path: Path) -> tuple[dict[str, np.ndarray], DataConfig]:
 
 def dataset_paths(data_dir: Path, cfg: DataConfig) -> dict[str, Path]:
     tag = f"maze{cfg.size}_seed{cfg.seed}_d{cfg.density[0]:g}-{cfg.density[1]:g}"
-    return {s: Path(data_dir) / f"{tag}_{s}.npz" for s in ("train", "eval")}
+    # a train split of another size than Table 1's gets its own file; the eval split is shared
+    train_tag = tag + ("" if not beyond_table1(cfg) else f"_n{cfg.n_train}")
+    return {"train": Path(data_dir) / f"{train_tag}_train.npz", "eval": Path(data_dir) / f"{tag}_eval.npz"}
 
 
 def ensure_dataset(cfg: DataConfig, data_dir: Path, workers: int | None = None):
     """Load the splits from data_dir, generating and saving them first if absent
     (or if the stored config differs)."""
     paths = dataset_paths(data_dir, cfg)
+    stored = {s: _stored_config(cfg, s) for s in paths}
     if all(p.exists() for p in paths.values()):
         loaded = {s: load_npz(p) for s, p in paths.items()}
-        if all(c == cfg for _, c in loaded.values()):
+        if all(c == stored[s] for s, (_, c) in loaded.items()):
             return {s: a for s, (a, _) in loaded.items()}
     data = generate(cfg, workers)
     for split, p in paths.items():
-        save_npz(p, data[split], cfg)
+        save_npz(p, data[split], stored[split])
     return data
+
+
+def _stored_config(cfg: DataConfig, split: str) -> DataConfig:
+    """The config saved with a split: the eval split does not depend on n_train,
+    so it is saved (and its file is byte-identical) whatever train size asked for it."""
+    if split == "eval" and cfg.size in TABLE1:
+        t1 = table1_config(cfg.size, cfg.seed, cfg.density)
+        if replace(cfg, n_train=t1.n_train) == t1:
+            return t1
+    return cfg

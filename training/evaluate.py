@@ -21,7 +21,7 @@ from genplanner.maze import Maze
 from genplanner.metrics import summarize
 from genplanner.verifier import best_of
 
-from .data import DataConfig, ensure_dataset, generate_split, table1_config
+from .data import TABLE1, DataConfig, beyond_table1, ensure_dataset, generate_split, table1_config
 from .predict import conditions, predict, score
 
 # The paper's numbers: validity %, single-path %, length ratio, branch-rate %.
@@ -48,6 +48,15 @@ def load_model(store: Path, name: str):
     if not path.exists():
         return None
     return torch.jit.load(str(path), map_location="cpu").eval(), json.loads(path.with_suffix(".json").read_text())
+
+
+def train_data_note(card: dict) -> str:
+    """'' for a model trained on Table 1's data, else a note of how many train mazes it saw."""
+    d = DataConfig.from_dict(card["config"]["data"])
+    if not beyond_table1(d):
+        return ""
+    base = TABLE1.get(d.size, {}).get("n_train")
+    return f" ({d.n_train:,} train mazes" + (f", Table 1: {base:,})" if base else ")")
 
 
 def _fmt(v, digits=2):
@@ -122,13 +131,15 @@ def run_eval(args) -> dict:
         for size in sizes:
             for kind in ("cnn", "diff", "flow"):
                 loaded = load_model(store, f"{kind}-{size}")
-                row = None
+                row, label = None, kind
                 if loaded:
                     module, card = loaded
                     row = evaluate(kind, module, data[size], card["default_steps"], args.limit)
+                    label = kind + train_data_note(card)
+                    row["train_mazes"] = card["config"]["data"]["n_train"]
                     t2[f"{kind}-{size}"] = row
                 steps = "—" if row is None else str(row["steps"])
-                md.append(_row([f"{size}×{size}", kind, steps], row, PAPER_T2[(size, kind)]))
+                md.append(_row([f"{size}×{size}", label, steps], row, PAPER_T2[(size, kind)]))
                 print(md[-1], flush=True)
         results["tables"]["2"] = t2
 

@@ -140,3 +140,37 @@ def test_save_npz_is_deterministic(tmp_path):
     assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
     back, cfg = load_npz(tmp_path / "a.npz")
     assert cfg == TINY and np.array_equal(back["walls"], arrays["walls"])
+
+
+def test_more_train_mazes_than_table1_extend_its_split_and_share_its_eval(tmp_path, monkeypatch):
+    monkeypatch.setitem(TABLE1, 8, dict(n_train=40, n_eval=12, min_length=1))  # a tiny "Table 1"
+    base, more = table1_config(8), table1_config(8, n_train=100)
+    assert more == DataConfig(size=8, n_train=100, n_eval=12, min_length=1)
+    assert not data_mod.beyond_table1(base) and data_mod.beyond_table1(more)
+    pb, pm = dataset_paths(tmp_path, base), dataset_paths(tmp_path, more)
+    assert pm["eval"] == pb["eval"] and pm["train"] != pb["train"]
+    d_base = ensure_dataset(base, tmp_path, workers=1)
+    eval_bytes = pb["eval"].read_bytes()
+    d_more = ensure_dataset(more, tmp_path, workers=1)
+    # the eval split is Table 1's, byte for byte, whichever train size asked for it
+    assert pb["eval"].read_bytes() == eval_bytes and load_npz(pm["eval"])[1] == base
+    assert load_npz(pm["train"])[1] == more
+    for k in ("walls", "start", "goal", "path"):
+        assert np.array_equal(d_more["eval"][k], d_base["eval"][k])
+        # the larger train split starts with the Table-1 one (each chunk has its own seed)
+        n = len(d_base["train"][k])
+        assert np.array_equal(d_more["train"][k][:n], d_base["train"][k])
+    assert len(d_more["train"]["walls"]) > len(d_base["train"]["walls"])
+    # both stay cached: asking for the Table-1 data again regenerates nothing
+    mtime = pb["train"].stat().st_mtime_ns
+    ensure_dataset(base, tmp_path, workers=1)
+    assert pb["train"].stat().st_mtime_ns == mtime
+    with pytest.raises(ValueError, match="n_train"):
+        table1_config(8, n_train=0)
+
+
+def test_results_tables_flag_a_model_trained_beyond_table1():
+    from training.evaluate import train_data_note
+    card = lambda cfg: {"config": {"data": json.loads(json.dumps(asdict(cfg)))}}  # noqa: E731  (as a card stores it)
+    assert train_data_note(card(table1_config(16))) == ""
+    assert train_data_note(card(table1_config(16, n_train=40_000))) == " (40,000 train mazes, Table 1: 10,000)"
