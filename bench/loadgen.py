@@ -18,6 +18,14 @@ the latest after ``max_warmup_s``; it lasts ``duration_s``.  Throughput is
 the answers that arrived in the window over its length; latencies are those of
 the answers that arrived in the window.  Loopback only: the URL must be
 127.0.0.1 / localhost.
+
+With ``"metrics_model": NAME`` in SPEC, the server's ``/metrics`` (same host)
+is read when the window opens and when it closes, and the result carries
+``window_rows`` / ``window_calls``: the rows and model calls of that model's
+batches inside the window (from ``genplanner_batch_rows``).  Rows advance one
+sampler step each, so rows / (steps x K) / window is the plan rate at step
+granularity: at 48x48 a batch of 60 plans finishes all at once every ~4 s, and
+counting answers in a 10 s window then reads 2 or 3 bursts.
 """
 from __future__ import annotations
 
@@ -31,6 +39,27 @@ import time
 from urllib.parse import urlsplit
 
 import httpx
+
+BATCH_ROWS = "genplanner_batch_rows"
+
+
+async def batch_counters(client: httpx.AsyncClient, url: str, model: str) -> tuple[float, float] | None:
+    """(rows, calls) so far of ``model``'s batches, from the server's /metrics."""
+    from prometheus_client.parser import text_string_to_metric_families
+
+    try:
+        r = await client.get(url)
+    except httpx.HTTPError:
+        return None
+    rows = calls = None
+    for fam in text_string_to_metric_families(r.text):
+        for smp in fam.samples:
+            if smp.labels.get("model") == model:
+                if smp.name == BATCH_ROWS + "_sum":
+                    rows = smp.value
+                elif smp.name == BATCH_ROWS + "_count":
+                    calls = smp.value
+    return None if rows is None or calls is None else (rows, calls)
 
 
 async def run(spec: dict) -> dict:
@@ -53,10 +82,20 @@ async def run(spec: dict) -> dict:
     limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
     timeout = float(spec.get("timeout_s", 300))
     tls = ssl.create_default_context()  # plain http here; one context instead of one per client
+    parts = urlsplit(spec["url"])
+    metrics_url = f"{parts.scheme}://{parts.netloc}/metrics"
+    metrics_model = spec.get("metrics_model")
+    counters: dict[str, tuple[float, float] | None] = {}
 
     async with contextlib.AsyncExitStack() as stack:
         pool = [await stack.enter_async_context(httpx.AsyncClient(limits=limits, timeout=timeout, verify=tls))
                 for _ in range(clients)]
+        scraper = await stack.enter_async_context(httpx.AsyncClient(limits=limits, timeout=30, verify=tls))
+
+        async def read_counters(key: str) -> None:
+            if metrics_model:
+                got = await batch_counters(scraper, metrics_url, metrics_model)
+                counters[key] = None if got is None else (*got, time.monotonic())
 
         async def worker(w: int) -> None:
             client = pool[w]
@@ -83,11 +122,14 @@ async def run(spec: dict) -> dict:
                 now = time.monotonic()
                 if state["window"] is None and now - t0 >= warmup and (
                         len(answered) == clients or now - t0 >= max_warmup):
+                    await read_counters("open")
+                    now = time.monotonic()
                     state["window"] = (now, now + duration)
                     state["cpu0"] = time.process_time()
                 if state["window"] is not None and now >= state["window"][1]:
                     state["stop"] = True
                     state["cpu1"] = time.process_time()
+                    await read_counters("close")
                     return
                 if state["issued"] >= max_requests and state["window"] is None:
                     state["window"] = (now, now)  # count-bounded before the window opened
@@ -121,12 +163,18 @@ async def run(spec: dict) -> dict:
         vals = [t[key] for t in timings if isinstance(t.get(key), (int, float))]
         return sum(vals) / len(vals) if vals else None
 
+    opened, closed = counters.get("open"), counters.get("close")
+    window_rows = window_calls = rows_s = None
+    if opened and closed:
+        window_rows, window_calls = closed[0] - opened[0], closed[1] - opened[1]
+        rows_s = closed[2] - w0  # the window opened right after the first read
     return {"clients": clients, "issued": state["issued"], "answered": len(records), "status": status,
             "errors": errors, "window_s": w1 - w0, "ok_in_window": len(ok),
             "throughput_rps": len(ok) / (w1 - w0) if w1 > w0 else None,
             "latencies_ms": sorted(lat),
             "server_ms": {"queue": mean("queue"), "compute": mean("compute"), "total": mean("total")},
             "valid_fraction": (sum(bool(t.get("validity")) for t in timings) / len(timings)) if timings else None,
+            "window_rows": window_rows, "window_calls": window_calls, "window_rows_s": rows_s,
             "steady": len(answered) == clients, "wall_s": time.monotonic() - t0,
             # the load generator's own CPU seconds inside the window (it shares the CPUs with the server)
             "cpu_window_s": state.get("cpu1", cpu_end) - state.get("cpu0", cpu_start)}

@@ -99,7 +99,8 @@ def run_load(server: Server, model: str, bodies: list[bytes], clients: int, args
     server's batch and model-call histograms over the run."""
     spec = {"url": server.url + "/plan", "bodies_b64": [base64.b64encode(b).decode() for b in bodies],
             "clients": clients, "duration_s": args.duration, "warmup_s": args.warmup,
-            "max_warmup_s": args.max_warmup, "max_requests": args.max_requests, "timeout_s": 600}
+            "max_warmup_s": args.max_warmup, "max_requests": args.max_requests, "timeout_s": 600,
+            "metrics_model": model}
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
         json.dump(spec, f)
     before = scrape(server.url)
@@ -284,7 +285,7 @@ def _run(args, info, cards, chosen, notes, store, t_start) -> int:
                     r = run_load(srv, name, bodies, c, args)
                     r.update(model=name, batching=label, samples=1, steps=args.steps)
                     results["load"].append(r)
-                    log(f"  {fmt(r['throughput_rps'], 2)} plans/s, p50 {fmt(r['latency_ms']['p50'])} ms, "
+                    log(f"  {fmt(plan_rate(r), 2)} plans/s ({fmt(r['throughput_rps'], 2)} answers/s), p50 {fmt(r['latency_ms']['p50'])} ms, "
                         f"p99 {fmt(r['latency_ms']['p99'])} ms, mean batch {fmt(r['batch_rows']['mean'])}")
         flows = [n for n in chosen if cards[n]["kind"] == "flow"] or chosen
         kname = max(flows, key=lambda n: cards[n]["grid_size"])
@@ -329,6 +330,17 @@ def _run(args, info, cards, chosen, notes, store, t_start) -> int:
 
 # --- targets and the report ----------------------------------------------------------------
 
+def plan_rate(r: dict) -> float | None:
+    """Plans/s of a run at step granularity: the rows its model's batches advanced
+    inside the window (loadgen reads /metrics at both ends) / (steps x K) / window.
+    Answers arrive in bursts (a batch's plans finish together: every ~4 s at 48x48),
+    so answers-in-window / window is only a coarse estimate of the same rate; it
+    is the fallback when the counters are missing."""
+    if r.get("window_rows") and r.get("window_rows_s"):
+        return r["window_rows"] / (r["steps"] * r["samples"]) / r["window_rows_s"]
+    return r["throughput_rps"]
+
+
 def _load(results, model, batching, clients):
     for r in results["load"]:
         if r["model"] == model and r["batching"] == batching and r["clients"] == clients:
@@ -340,11 +352,11 @@ def served_vs_floor(results, model: str, clients: int) -> dict | None:
     """Served plans/s over the raw batched model throughput at the batch size
     the server formed in that run (steps x one sampler step per plan)."""
     r, fl = _load(results, model, "on", clients), results["floor"].get(model)
-    if not r or not fl or not r["batch_rows"]["mean"] or not r["throughput_rps"]:
+    if not r or not fl or not r["batch_rows"]["mean"] or not plan_rate(r):
         return None
     b = str(round(r["batch_rows"]["mean"]))
     raw = fl["plans_per_s"].get(b)
-    return {"batch": int(b), "served": r["throughput_rps"], "raw": raw, "ratio": r["throughput_rps"] / raw,
+    return {"batch": int(b), "served": plan_rate(r), "raw": raw, "ratio": plan_rate(r) / raw,
             "server_call_ms": 1000 * r["model_call_s"]["mean"] if r["model_call_s"]["mean"] else None,
             "raw_call_ms": fl["step_ms"][b]}
 
@@ -373,8 +385,8 @@ def targets(results, args) -> list[dict]:
         bounds = floor_bounds(results, model)
         for c in [c for c in args.clients if c >= 32]:
             a, b = _load(results, model, "on", c), _load(results, model, "off", c)
-            if a and b and a["throughput_rps"] and b["throughput_rps"]:
-                ratio = a["throughput_rps"] / b["throughput_rps"]
+            if a and b and plan_rate(a) and plan_rate(b):
+                ratio = plan_rate(a) / plan_rate(b)
                 bound = bounds.get("batching_max")
                 out.append({"target": f"batching on >= {TARGET_RATIO:g}x off at {c} clients", "model": model,
                             "value": f"{ratio:.2f}x", "verdict": "met" if ratio >= TARGET_RATIO else "not met",
@@ -418,7 +430,10 @@ def report(results, args) -> str:
          f"- **Runs**: {args.steps} sampler steps per plan, one JSON grid request per plan (seeded), a pool of "
          f"{args.mazes} Table-1 eval mazes per size; each setting: warm-up until every client had an answer "
          f"(at least {args.warmup:g} s, at most {args.max_warmup:g} s), then a {args.duration:g} s window "
-         f"(at most {args.max_requests} requests); plans/s = answers in the window / its length; "
+         f"(at most {args.max_requests} requests); plans/s = rows the server's batches advanced in the "
+         f"window (its `/metrics`, read by the load generator as the window opens and closes) / "
+         f"({args.steps} steps x K) / window: a batch's plans finish together (every few seconds at 48x48), "
+         f"so answers / window (`answers/s`) counts whole bursts and is coarse; "
          f"latencies are those of the answers in the window."
          + (" **Quick mode: a smoke test, not a measurement.**" if args.quick else ""),
          "", "## Models", "", "| model | kind | grid | parameters | training steps | eval validity % | note |",
@@ -446,19 +461,20 @@ def report(results, args) -> str:
           "call the server formed (`genplanner_batch_rows`). `ratio` = plans/s on / off."]
     for name in results["models"]:
         L += ["", f"### {name} ({results['models'][name]['sampler']}, {args.steps} steps)", "",
-              "| clients | on: plans/s | p50 | p95 | p99 | batch | off: plans/s | p50 | p95 | p99 | ratio |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| clients | on: plans/s | answers/s | p50 | p95 | p99 | batch | off: plans/s | answers/s | p50 | p95 | "
+              "p99 | ratio |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for c in args.clients:
             a, b = _load(results, name, "on", c), _load(results, name, "off", c)
             if not a or not b:
                 continue
-            ratio = (a["throughput_rps"] / b["throughput_rps"]) if a["throughput_rps"] and b["throughput_rps"] \
-                else None
+            ratio = (plan_rate(a) / plan_rate(b)) if plan_rate(a) and plan_rate(b) else None
             la, lb = a["latency_ms"], b["latency_ms"]
             flag = lambda r: "" if r["steady"] and not r["errors"] and set(r["status"]) <= {"200"} else " ⚠"  # noqa
-            L.append(f"| {c} | {fmt(a['throughput_rps'], 2)}{flag(a)} | {fmt(la['p50'], 0)} | {fmt(la['p95'], 0)} | "
-                     f"{fmt(la['p99'], 0)} | {fmt(a['batch_rows']['mean'])} | {fmt(b['throughput_rps'], 2)}{flag(b)} | "
-                     f"{fmt(lb['p50'], 0)} | {fmt(lb['p95'], 0)} | {fmt(lb['p99'], 0)} | "
+            L.append(f"| {c} | {fmt(plan_rate(a), 2)}{flag(a)} | {fmt(a['throughput_rps'], 2)} | {fmt(la['p50'], 0)} | "
+                     f"{fmt(la['p95'], 0)} | {fmt(la['p99'], 0)} | {fmt(a['batch_rows']['mean'])} | "
+                     f"{fmt(plan_rate(b), 2)}{flag(b)} | {fmt(b['throughput_rps'], 2)} | {fmt(lb['p50'], 0)} | "
+                     f"{fmt(lb['p95'], 0)} | {fmt(lb['p99'], 0)} | "
                      f"{fmt(ratio, 2)}{'x' if ratio else ''} |")
     L += ["", "⚠ = not steady (some client had no answer within the warm-up cap), or answers other than 200 / "
           f"transport errors (see `{_rel(args.json)}`)."]
@@ -511,7 +527,7 @@ def report(results, args) -> str:
           "| model | K | clients | plans/s | samples/s | p50 ms | p99 ms | batch | valid |",
           "|---|---|---|---|---|---|---|---|---|"]
     for r in results["best_of_k"]:
-        tp = r["throughput_rps"]
+        tp = plan_rate(r)
         L.append(f"| {r['model']} | {r['samples']} | {r['clients']} | {fmt(tp, 2)} | "
                  f"{fmt(tp * r['samples'] if tp else None, 1)} | {fmt(r['latency_ms']['p50'], 0)} | "
                  f"{fmt(r['latency_ms']['p99'], 0)} | {fmt(r['batch_rows']['mean'])} | "

@@ -33,11 +33,10 @@ async def lifespan(app: FastAPI):
     metrics: ServiceMetrics = app.state.metrics
     torch.set_num_threads(s.threads)
     registry = await asyncio.to_thread(Registry.load, s.model_store)
-    for model in registry.models.values():
-        await asyncio.to_thread(warm_up, model)
     batcher = Batcher(s.max_batch_rows, s.max_wait_ms, s.max_queue_rows, s.threads,
                       on_step=metrics.on_step, on_drop=metrics.on_drop)
-    batcher.start()
+    # warm up on the batcher's own thread: it is then the only thread with an OpenMP team
+    await asyncio.wrap_future(batcher.start(lambda: [warm_up(m) for m in registry.models.values()]))
     metrics.watch_batcher(batcher)
     app.state.registry, app.state.batcher = registry, batcher
     app.state.planner = Planner(registry, batcher, s.max_steps, s.max_samples)

@@ -19,6 +19,12 @@ batching does for LLM decoding and Triton for iterative sequences.
   their deadline are dropped.
 - Models are served round-robin; the worker is one thread running under
   ``torch.inference_mode()`` (thread-local, so it is entered there).
+- Every torch op with OpenMP work runs on that one thread, the warm-up
+  included (``start(warm_up)``): each thread that runs a parallel op gets its
+  own OpenMP team, and while another team exists the worker's parallel regions
+  cost ~20 µs more each (measured with libgomp: 27 -> 43 µs per 200k-element
+  add; a 16x16 step at batch 7 took 13.6 ms on a lone thread, 17.4 ms beside
+  another team).
 
 Samplers are deterministic after the initial noise, which the caller draws
 (from its own seeded generator), so a row's answer does not depend on which
@@ -121,12 +127,19 @@ class Batcher:
         self._closing = self._stop = False
         self._turn = 0
         self._thread: threading.Thread | None = None
+        self.ready: concurrent.futures.Future = concurrent.futures.Future()
 
     # --- caller side (any thread) ------------------------------------------
 
-    def start(self) -> None:
+    def start(self, warm_up: Callable[[], None] | None = None) -> concurrent.futures.Future:
+        """Start the worker thread; it runs ``warm_up()`` first, on itself (see the
+        module notes on OpenMP teams).  Returns :attr:`ready`, which resolves when
+        the warm-up is done, or fails with its exception (the worker then stops: a model
+        that cannot run one step is not served)."""
+        self._warm_up = warm_up
         self._thread = threading.Thread(target=self._run, name="genplanner-batcher", daemon=True)
         self._thread.start()
+        return self.ready
 
     @property
     def queued_rows(self) -> int:
@@ -174,6 +187,17 @@ class Batcher:
         if self.threads:
             torch.set_num_threads(self.threads)
         with torch.inference_mode():
+            try:
+                if self._warm_up is not None:
+                    self._warm_up()
+            except BaseException as exc:  # noqa: BLE001 - reported through `ready`
+                self.ready.set_exception(exc)
+                with self._cv:
+                    self._closing = self._stop = True
+                    self._drop_all()
+                return
+            else:
+                self.ready.set_result(None)
             while True:
                 with self._cv:
                     batch = self._next_batch()

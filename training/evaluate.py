@@ -51,12 +51,17 @@ def load_model(store: Path, name: str):
 
 
 def train_data_note(card: dict) -> str:
-    """'' for a model trained on Table 1's data, else a note of how many train mazes it saw."""
+    """'' for a model trained on Table 1's data as it is, else a note: how many train
+    mazes it saw, and whether its (last) run drew random dihedral transforms of them
+    (``--augment``: still Table 1's mazes, but not the paper's protocol)."""
     d = DataConfig.from_dict(card["config"]["data"])
-    if not beyond_table1(d):
-        return ""
-    base = TABLE1.get(d.size, {}).get("n_train")
-    return f" ({d.n_train:,} train mazes" + (f", Table 1: {base:,})" if base else ")")
+    notes = []
+    if beyond_table1(d):
+        base = TABLE1.get(d.size, {}).get("n_train")
+        notes.append(f"{d.n_train:,} train mazes" + (f", Table 1: {base:,}" if base else ""))
+    if card["config"].get("train", {}).get("augment"):
+        notes.append("dihedral augmentation")
+    return f" ({'; '.join(notes)})" if notes else ""
 
 
 def _fmt(v, digits=2):
@@ -137,6 +142,7 @@ def run_eval(args) -> dict:
                     row = evaluate(kind, module, data[size], card["default_steps"], args.limit)
                     label = kind + train_data_note(card)
                     row["train_mazes"] = card["config"]["data"]["n_train"]
+                    row["augment"] = bool(card["config"].get("train", {}).get("augment"))
                     t2[f"{kind}-{size}"] = row
                 steps = "—" if row is None else str(row["steps"])
                 md.append(_row([f"{size}×{size}", label, steps], row, PAPER_T2[(size, kind)]))

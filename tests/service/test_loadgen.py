@@ -15,15 +15,19 @@ from service import create_app
 pytestmark = pytest.mark.anyio
 
 
-async def test_loadgen_closed_loop_is_bounded_and_counts_every_answer(store):
-    app = create_app(settings(store))
-    body = json.dumps({"maze": {"grid": MAZE}, "steps": 2, "seed": 3}).encode()
-    async with loopback_server(app) as (server, port, serving):
+async def run_against_app(store, steps: int, **spec) -> tuple[dict, str]:
+    """loadgen.run against a loopback server of the test store; (result, /metrics text after)."""
+    body = json.dumps({"maze": {"grid": MAZE}, "steps": steps, "seed": 3}).encode()
+    async with loopback_server(create_app(settings(store))) as (server, port, serving):
         res = await loadgen.run({"url": f"http://127.0.0.1:{port}/plan",
-                                 "bodies_b64": [base64.b64encode(body).decode()], "clients": 4,
-                                 "duration_s": 0.5, "warmup_s": 0.1, "max_warmup_s": 5, "max_requests": 40})
+                                 "bodies_b64": [base64.b64encode(body).decode()], "max_warmup_s": 5, **spec})
         async with httpx.AsyncClient() as client:
             text = (await client.get(f"http://127.0.0.1:{port}/metrics")).text
+    return res, text
+
+
+async def test_loadgen_closed_loop_is_bounded_and_counts_every_answer(store):
+    res, text = await run_against_app(store, 2, clients=4, duration_s=0.5, warmup_s=0.1, max_requests=40)
     assert res["issued"] <= 40 and res["answered"] == sum(res["status"].values())
     assert res["status"].get("200", 0) == res["answered"] > 0 and not res["errors"]
     assert res["steady"] and res["ok_in_window"] <= res["answered"]
@@ -36,3 +40,23 @@ async def test_loadgen_closed_loop_is_bounded_and_counts_every_answer(store):
 async def test_loadgen_refuses_non_loopback_targets():
     with pytest.raises(SystemExit, match="loopback only"):
         await loadgen.run({"url": "http://example.com/plan", "bodies_b64": [], "clients": 1, "duration_s": 1})
+
+
+async def test_loadgen_reads_the_servers_batch_counters_over_the_window(store):
+    res, text = await run_against_app(store, 2, clients=2, duration_s=0.6, warmup_s=0.1, max_requests=10**6,
+                                      metrics_model="flow-8")
+    total_rows = metric(text, "genplanner_batch_rows_sum", model="flow-8")
+    # the window saw some, not all, of the rows; each call carries 1..2 rows (2 clients)
+    assert 0 < res["window_rows"] < total_rows
+    assert res["window_calls"] <= res["window_rows"] <= 2 * res["window_calls"]
+    assert res["window_rows_s"] >= 0.6
+    # 2 steps per plan.  Every answer in the window had its rows there, but for the plan
+    # each client had in flight when it opened; and every row belongs to a request that
+    # was answered or was one of the 2 cut off at the end
+    assert res["ok_in_window"] >= 1
+    assert res["ok_in_window"] - 2 <= res["window_rows"] / 2 <= res["answered"] + 2
+
+
+async def test_loadgen_without_a_metrics_model_reads_no_counters(store):
+    res, _ = await run_against_app(store, 1, clients=1, duration_s=0.2, warmup_s=0.05, max_requests=50)
+    assert res["window_rows"] is None and res["window_calls"] is None

@@ -212,3 +212,24 @@ def test_a_failing_model_fails_its_requests_only():
     good = b.submit(loaded("flow", tiny_unet("flow", 1)), cond_of(MAZES[0]), noise(1, 0), steps=2)
     assert good.future.result(timeout=20).outputs.shape == (1, N, N)
     b.close()
+
+
+def test_warm_up_runs_on_the_worker_thread_and_resolves_ready():
+    seen = []
+    b = Batcher(max_batch_rows=4, max_wait_ms=0.0, max_queue_rows=8)
+    ready = b.start(lambda: seen.append((threading.current_thread().name, torch.is_inference_mode_enabled())))
+    ready.result(timeout=10)
+    assert seen == [("genplanner-batcher", True)]
+    b.close(timeout_s=5)
+
+
+def test_a_failing_warm_up_fails_ready_and_stops_the_worker():
+    def boom():
+        raise RuntimeError("cannot run")
+
+    b = Batcher(max_batch_rows=4, max_wait_ms=0.0, max_queue_rows=8)
+    ready = b.start(boom)
+    with pytest.raises(RuntimeError, match="cannot run"):
+        ready.result(timeout=10)
+    b._thread.join(timeout=10)
+    assert not b._thread.is_alive()

@@ -174,3 +174,7 @@ def test_results_tables_flag_a_model_trained_beyond_table1():
     card = lambda cfg: {"config": {"data": json.loads(json.dumps(asdict(cfg)))}}  # noqa: E731  (as a card stores it)
     assert train_data_note(card(table1_config(16))) == ""
     assert train_data_note(card(table1_config(16, n_train=40_000))) == " (40,000 train mazes, Table 1: 10,000)"
+    augmented = lambda cfg: dict(card(cfg), config=dict(card(cfg)["config"], train={"augment": True}))  # noqa: E731
+    assert train_data_note(augmented(table1_config(16))) == " (dihedral augmentation)"
+    assert (train_data_note(augmented(table1_config(8, n_train=9_000)))
+            == " (9,000 train mazes, Table 1: 5,000; dihedral augmentation)")
