@@ -127,6 +127,7 @@ class Batcher:
         self._closing = self._stop = False
         self._turn = 0
         self._thread: threading.Thread | None = None
+        self._warm_up: Callable[[], None] | None = None
         self.ready: concurrent.futures.Future = concurrent.futures.Future()
 
     # --- caller side (any thread) ------------------------------------------
