@@ -8,6 +8,8 @@
 #   run reaches it within MINUTES).
 #   A NAME whose runs/NAME/last.pt exists is resumed exactly (--resume), else it
 #   starts from INIT (the size curriculum: 16 from 8, 32 from 16, 48 from 32).
+#   INIT "store" warm-restarts from model_store/NAME.pt (--resume without a runs/
+#   checkpoint: its step count and history go on, the optimizer starts fresh).
 # EXTRA: more train arguments for every run of the chain, e.g.
 #   EXTRA="--n-train 50000 --augment" (data beyond Table 1: the tables say so)
 # One thread per chain: on 2 cores, two 1-thread chains beat one 2-thread chain,
@@ -23,7 +25,7 @@ for spec in "$@"; do
         --threads "$threads" --no-progress)
   # shellcheck disable=SC2206  # EXTRA is split into words on purpose
   [ -n "${EXTRA:-}" ] && args+=($EXTRA)
-  if [ -f "runs/$name/last.pt" ]; then args+=(--resume); elif [ -n "$init" ]; then args+=(--init "$init"); fi
+  if [ -f "runs/$name/last.pt" ] || [ "$init" = store ]; then args+=(--resume); elif [ -n "$init" ]; then args+=(--init "$init"); fi
   echo "== $(date +%T) $name for $minutes min: ${args[*]}" >> "$log"
   python3 -m training train "${args[@]}" >> "$log" 2>&1
   python3 -m training export "runs/$name/last.pt" --eval-mazes 200 --threads "$threads" >> "$log" 2>&1

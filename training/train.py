@@ -26,6 +26,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel as DDP
 
 from genplanner.metrics import summarize
+from genplanner.nn.grow import load_grown
 from genplanner.nn.unet import UNet, UNetConfig, check_size
 
 from .data import DataConfig, ensure_dataset
@@ -198,10 +199,14 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         else:
             sd = torch.load(src, map_location=device, weights_only=True)
             weights, prior = sd["ema"], sd["train_seconds"]
-        model.load_state_dict(weights)
-        ema.load_state_dict(weights)
+        grown = load_grown(model, weights)  # the same net, or a deeper one (new blocks = identity)
+        ema.load_state_dict(model.state_dict())
+        if rank == 0 and grown:
+            print(f"grew {len(grown)} new blocks (identity at first): {', '.join(grown)}")
         st.train_seconds = prior  # curriculum: the compute of the parent counts too
         st.history = [{"init_from": str(src), "seconds": prior}]
+        if grown:
+            st.history[0]["grown_blocks"] = len(grown)
     st.warmup_from = warmup_from
     start_step = st.step
     # broadcast_buffers=False: the only buffer is UNet.cond_keep, a constant, and

@@ -88,3 +88,22 @@ def test_training_restarts_from_an_exported_model(how, tmp_path, data_dir):
     assert all(torch.equal(st.model.state_dict()[k], v) for k, v in exported.items() if k != "cond_keep")
     card = json.loads(out.with_suffix(".json").read_text())
     assert st.train_seconds >= card["training"]["seconds"]  # the parent's compute is counted
+
+
+def test_init_grows_a_deeper_net_from_an_exported_model(tmp_path, data_dir):
+    """--init with --res-blocks above the parent's: the new blocks start as the
+    identity, so the grown net (lr 0) predicts exactly what the parent does."""
+    run = tiny_run("flow", steps=20, warmup=0, lr=3e-3)
+    train(run, tmp_path / "run", data_dir, progress=False)
+    out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
+    parent = torch.jit.load(str(out)).eval()
+    deeper = replace(run, model=replace(run.model, res_blocks=2), train=replace(run.train, steps=1, lr=0.0))
+    st = train(deeper, tmp_path / "deep", data_dir, init=out, progress=False)
+    assert st.history[0]["grown_blocks"] == 6  # 2 encoder + 2 decoder res blocks, 2 attention
+    g = torch.Generator().manual_seed(0)
+    x, t = torch.randn(4, 1, 8, 8, generator=g), torch.rand(4, generator=g)
+    cond = (torch.rand(4, 3, 8, 8, generator=g) < 0.3).float()
+    with torch.no_grad():
+        want = parent(x, t, cond)
+        assert want.abs().mean() > 0.05  # a trained parent, not the zero head
+        torch.testing.assert_close(st.ema.eval()(x, t, cond), want, rtol=1e-5, atol=1e-6)
