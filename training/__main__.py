@@ -45,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
                    help="condition channels shown to the net (Table 3 ablation)")
     t.add_argument("--base-channels", type=int, default=None)
-    t.add_argument("--res-blocks", type=int, default=None)
+    t.add_argument("--res-blocks", type=int, default=None,
+                   help="res blocks per level (default 1; --resume keeps the saved run's; above the --init parent's grows it)")
     t.add_argument("--eval-every", type=int, default=500)
     t.add_argument("--ckpt-every", type=int, default=250)
     t.add_argument("--train-seed", type=int, default=0)
@@ -95,16 +96,18 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     if args.cmd == "train":
-        from .train import RunConfig, TrainConfig, model_config_for, train
+        from .train import RunConfig, TrainConfig, model_config_for, resumed_model_shape, train
+        name = args.name or f"{args.model}-{args.size}" + ("" if args.conditioning == "all" else f"-{args.conditioning}")
         overrides = {k: v for k, v in (("base_channels", args.base_channels), ("res_blocks", args.res_blocks))
                      if v is not None}
+        if args.resume:  # continue the saved net's shape unless told otherwise
+            overrides = {**resumed_model_shape(args.runs / name / "last.pt", args.store / f"{name}.pt"), **overrides}
         mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
         tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                            warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay, seed=args.train_seed,
                            augment=args.augment, precision=args.precision, eval_every=args.eval_every,
                            ckpt_every=args.ckpt_every)
         run = RunConfig(table1_config(args.size, args.seed, args.density, args.n_train), mcfg, tcfg)
-        name = args.name or f"{args.model}-{args.size}" + ("" if args.conditioning == "all" else f"-{args.conditioning}")
         st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,
                    store_file=args.store / f"{name}.pt", max_minutes=args.max_minutes,
                    progress=not args.no_progress)

@@ -4,6 +4,8 @@ Every exported card keeps its run's ``training.history``: one row per periodic
 evaluation (step, cumulative training seconds including curriculum parents,
 held-out validity / single-path on the first ``eval_mazes`` eval mazes, 10
 sampler steps) and an ``init_from`` row where a curriculum parent was loaded.
+A parent of the same kind and size (a net grown deeper) keeps its rows before
+its child's, so that curve goes on across the init row.
 This renders them as one markdown table per model.
 """
 from __future__ import annotations
@@ -32,10 +34,13 @@ def render(store: Path, names: list[str] | None = None) -> str:
             continue
         tr = card.get("training") or {}
         threads = tr.get("threads") or 1
-        parents = [h["init_from"] for h in tr.get("history") or [] if "init_from" in h]
+        parents = [f"`{h['init_from']}`" + (f" ({h['grown_blocks']} blocks grown, identity at first)"
+                                            if h.get("grown_blocks") else "")
+                   for h in tr.get("history") or [] if "init_from" in h]
         out += [f"## {name}", "",
                 f"{tr.get('steps', '?')} steps, {tr.get('cpu_hours', '?')} CPU-hours"
-                + (f"; curriculum: started from `{parents[0]}`" if parents else ""), "",
+                + (f"; curriculum: started from {parents[0]}" if parents else "")
+                + "".join(f"; then from {p}, step count from 0 again" for p in parents[1:]), "",
                 "| step | CPU-hours | loss | validity % | single-path % |", "|---|---|---|---|---|"]
         for h in curve_rows(card):
             out.append(f"| {h['step']} | {h['seconds'] * threads / 3600:.3f} | {h.get('loss', float('nan')):.4f} "

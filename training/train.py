@@ -135,6 +135,22 @@ def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
     return {k: v for k, v in weights.items() if k != "cond_keep"}, card
 
 
+SHAPE_FIELDS = ("base_channels", "res_blocks")  # the model fields the train CLI can override
+
+
+def resumed_model_shape(ckpt: Path, store_file: Path | None = None) -> dict:
+    """The base_channels / res_blocks of the run a ``--resume`` continues: its
+    runs/ checkpoint, else the exported model's card; {} when neither exists.
+    So a grown (deeper) run resumes as itself without repeating --res-blocks."""
+    if Path(ckpt).exists():
+        cfg = torch.load(ckpt, map_location="cpu", weights_only=True)["config"]["model"]
+    elif store_file is not None and Path(store_file).with_suffix(".json").exists():
+        cfg = json.loads(Path(store_file).with_suffix(".json").read_text())["config"]["model"]
+    else:
+        return {}
+    return {k: cfg[k] for k in SHAPE_FIELDS if k in cfg}
+
+
 def _ddp_setup() -> tuple[int, int]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -195,18 +211,24 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         src = Path(init)
         if src.suffix == ".pt" and src.with_suffix(".json").exists():
             weights, card = load_weights_from_store(src)
-            prior = card["training"]["seconds"]
+            prior, parent_cfg = card["training"]["seconds"], card["config"]
+            parent_hist = card["training"].get("history", [])
         else:
             sd = torch.load(src, map_location=device, weights_only=True)
-            weights, prior = sd["ema"], sd["train_seconds"]
+            weights, prior, parent_cfg = sd["ema"], sd["train_seconds"], sd["config"]
+            parent_hist = sd.get("history", [])
         grown = load_grown(model, weights)  # the same net, or a deeper one (new blocks = identity)
         ema.load_state_dict(model.state_dict())
         if rank == 0 and grown:
             print(f"grew {len(grown)} new blocks (identity at first): {', '.join(grown)}")
         st.train_seconds = prior  # curriculum: the compute of the parent counts too
-        st.history = [{"init_from": str(src), "seconds": prior}]
+        # a parent of the same kind and size (e.g. a shallower net grown deeper) is
+        # the same learning curve, continued: keep its rows; other parents (a
+        # smaller size, another objective) measured something else
+        same_task = (parent_cfg["data"]["size"] == run.data.size and parent_cfg["train"]["kind"] == tc.kind)
+        st.history = (list(parent_hist) if same_task else []) + [{"init_from": str(src), "seconds": prior}]
         if grown:
-            st.history[0]["grown_blocks"] = len(grown)
+            st.history[-1]["grown_blocks"] = len(grown)
     st.warmup_from = warmup_from
     start_step = st.step
     # broadcast_buffers=False: the only buffer is UNet.cond_keep, a constant, and

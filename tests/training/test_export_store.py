@@ -13,7 +13,7 @@ from genplanner.nn.unet import UNet
 from genplanner.samplers import SAMPLERS
 from tiny_run import tiny_run
 from training.export import export
-from training.train import RunConfig, train
+from training.train import RunConfig, resumed_model_shape, train
 
 CARD_FIELDS = {"name", "kind", "grid_size", "sampler", "default_steps", "max_steps", "time_convention",
                "conditioning", "parameters", "config", "training", "data_seed", "eval",
@@ -99,7 +99,13 @@ def test_init_grows_a_deeper_net_from_an_exported_model(tmp_path, data_dir):
     parent = torch.jit.load(str(out)).eval()
     deeper = replace(run, model=replace(run.model, res_blocks=2), train=replace(run.train, steps=1, lr=0.0))
     st = train(deeper, tmp_path / "deep", data_dir, init=out, progress=False)
-    assert st.history[0]["grown_blocks"] == 6  # 2 encoder + 2 decoder res blocks, 2 attention
+    init_rows = [h for h in st.history if "init_from" in h]
+    assert len(init_rows) == 1 and init_rows[0]["grown_blocks"] == 6  # 2 encoder + 2 decoder res blocks, 2 attention
+    # same kind and size: the parent's learning curve goes on in the grown run's history
+    card = json.loads(out.with_suffix(".json").read_text())
+    parent_rows = [h for h in card["training"]["history"] if "step" in h]
+    assert parent_rows and st.history[:len(parent_rows)] == parent_rows
+    assert st.history[len(parent_rows)] is init_rows[0]
     g = torch.Generator().manual_seed(0)
     x, t = torch.randn(4, 1, 8, 8, generator=g), torch.rand(4, generator=g)
     cond = (torch.rand(4, 3, 8, 8, generator=g) < 0.3).float()
@@ -107,3 +113,29 @@ def test_init_grows_a_deeper_net_from_an_exported_model(tmp_path, data_dir):
         want = parent(x, t, cond)
         assert want.abs().mean() > 0.05  # a trained parent, not the zero head
         torch.testing.assert_close(st.ema.eval()(x, t, cond), want, rtol=1e-5, atol=1e-6)
+
+
+def test_init_from_another_size_or_kind_starts_a_new_curve(tmp_path, data_dir):
+    """A curriculum parent of another size or objective measured another task: its
+    held-out rows are not carried into the child's history (only the init row)."""
+    run = tiny_run("flow", steps=4, warmup=0)
+    run = replace(run, train=replace(run.train, eval_every=2))
+    train(run, tmp_path / "run", data_dir, progress=False)
+    parent = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
+    assert any("step" in h for h in parent["history"])
+    child = replace(run, train=replace(run.train, kind="diff", steps=1))
+    st = train(child, tmp_path / "diff", data_dir, init=tmp_path / "run" / "last.pt", progress=False)
+    assert st.history[0]["init_from"].endswith("last.pt")  # nothing of the parent's before it
+    assert [h["step"] for h in st.history if "step" in h] == [1]  # only the child's own evaluation
+
+
+def test_resume_keeps_the_shape_of_a_grown_run(tmp_path, data_dir):
+    """`train --resume` without --res-blocks continues the saved net's shape: from
+    the runs/ checkpoint when there is one, else from the exported model's card."""
+    run = tiny_run("flow", steps=2)
+    deep = replace(run, model=replace(run.model, res_blocks=2))
+    train(deep, tmp_path / "run", data_dir, progress=False)
+    out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
+    assert resumed_model_shape(tmp_path / "run" / "last.pt")["res_blocks"] == 2
+    assert resumed_model_shape(tmp_path / "none.pt", out) == {"base_channels": 8, "res_blocks": 2}
+    assert resumed_model_shape(tmp_path / "none.pt", tmp_path / "store" / "missing.pt") == {}
