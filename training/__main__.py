@@ -39,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--cooldown", type=int, default=0,
                    help="decay the lr linearly to 0 over the last N steps before --steps")
     t.add_argument("--augment", action="store_true", help="random dihedral transform per batch")
+    t.add_argument("--relabel", action="store_true",
+                   help="with --augment: train on each transformed maze's own A* path (the eval split's "
+                        "tie-break), not on the transformed path")
     t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto")
     t.add_argument("--n-train", type=int, default=None,
                    help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
@@ -83,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--out", type=Path, default=Path("docs/results/learning_curves.md"))
 
     args = ap.parse_args(argv)
+    if getattr(args, "relabel", False) and not args.augment:
+        ap.error("--relabel needs --augment (it relabels the transformed mazes)")
     if getattr(args, "threads", None):
         torch.set_num_threads(args.threads)
 
@@ -105,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
         tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                            warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay, seed=args.train_seed,
-                           augment=args.augment, precision=args.precision, eval_every=args.eval_every,
+                           augment=args.augment, relabel=args.relabel, precision=args.precision, eval_every=args.eval_every,
                            ckpt_every=args.ckpt_every)
         run = RunConfig(table1_config(args.size, args.seed, args.density, args.n_train), mcfg, tcfg)
         st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,

@@ -59,8 +59,9 @@ def train_data_note(card: dict) -> str:
     if beyond_table1(d):
         base = TABLE1.get(d.size, {}).get("n_train")
         notes.append(f"{d.n_train:,} train mazes" + (f", Table 1: {base:,}" if base else ""))
-    if card["config"].get("train", {}).get("augment"):
-        notes.append("dihedral augmentation")
+    train_cfg = card["config"].get("train", {})
+    if train_cfg.get("augment"):
+        notes.append("dihedral augmentation" + (", relabelled by A*" if train_cfg.get("relabel") else ""))
     return f" ({'; '.join(notes)})" if notes else ""
 
 

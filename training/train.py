@@ -29,6 +29,7 @@ from genplanner.metrics import summarize
 from genplanner.nn.grow import load_grown
 from genplanner.nn.unet import UNet, UNetConfig, check_size
 
+from .augment import canonical_paths, dihedral
 from .data import DataConfig, ensure_dataset
 from .objectives import KINDS, loss_fn
 from .predict import conditions, predict, score, targets
@@ -47,10 +48,15 @@ class TrainConfig:
     grad_clip: float = 1.0
     seed: int = 0
     augment: bool = False  # random dihedral transform of each batch
+    relabel: bool = False  # with augment: the transformed mazes' own A* paths as targets (training.augment)
     precision: str = "auto"  # fp32 | bf16 | auto (bf16 on CUDA or AMX CPUs)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
+
+    def __post_init__(self):
+        if self.relabel and not self.augment:
+            raise ValueError("relabel needs augment: it relabels the transformed mazes")
 
 
 @dataclass(frozen=True)
@@ -99,12 +105,6 @@ def resume_warmup_from(tc: TrainConfig, saved: TrainConfig, step: int) -> int:
 
 def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
     return torch.Generator().manual_seed((seed * 1_000_003 + step) * 131 + rank)
-
-
-def dihedral(x: torch.Tensor, k: int) -> torch.Tensor:
-    """One of the 8 symmetries of the square (k in 0..7) on (B, C, H, W)."""
-    x = torch.rot90(x, k % 4, dims=(2, 3))
-    return x.flip(3) if k >= 4 else x
 
 
 @dataclass
@@ -250,6 +250,8 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         if tc.augment:
             k = int(torch.randint(0, 8, (1,), generator=g))
             x0, cond = dihedral(x0, k), dihedral(cond, k)
+            if tc.relabel and k:
+                x0 = canonical_paths(cond)
         x0 = x0.to(device).contiguous(memory_format=torch.channels_last)
         cond = cond.to(device).contiguous(memory_format=torch.channels_last)
         lr = lr_at(tc, st.step, warmup_from)

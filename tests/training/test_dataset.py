@@ -178,3 +178,6 @@ def test_results_tables_flag_a_model_trained_beyond_table1():
     assert train_data_note(augmented(table1_config(16))) == " (dihedral augmentation)"
     assert (train_data_note(augmented(table1_config(8, n_train=9_000)))
             == " (9,000 train mazes, Table 1: 5,000; dihedral augmentation)")
+    relabelled = dict(card(table1_config(48)), config=dict(card(table1_config(48))["config"],
+                                                            train={"augment": True, "relabel": True}))
+    assert train_data_note(relabelled) == " (dihedral augmentation, relabelled by A*)"

@@ -1,0 +1,41 @@
+"""Dihedral augmentation of training batches, and relabelling of its targets.
+
+The 8 symmetries of the square map a Table-1 maze to another maze the
+generator could have drawn.  Its transformed path is still a shortest route,
+but not always *the* route A* returns for the transformed maze: the A*
+tie-break (:mod:`genplanner.astar`: neighbours up, down, left, right) is not
+symmetric, so about half of the transformed targets (measured: 47 % at 16×16,
+57 % at 48×48, 700 transforms each) follow another tie-break than every
+untransformed one and than the eval split.  :func:`canonical_paths` recomputes
+the targets with the one A* instead, so augmented training sees one consistent
+label per maze.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from genplanner.astar import astar, route_mask
+
+
+def dihedral(x: torch.Tensor, k: int) -> torch.Tensor:
+    """One of the 8 symmetries of the square (k in 0..7) on (B, C, H, W)."""
+    x = torch.rot90(x, k % 4, dims=(2, 3))
+    return x.flip(3) if k >= 4 else x
+
+
+def canonical_paths(cond: torch.Tensor) -> torch.Tensor:
+    """(B, 1, H, W) path maps in {-1, 1}: the A* route of each maze of cond
+    ((B, 3, H, W) walls, start, goal one-hot channels).  Raises ValueError for a
+    row without exactly one start and one goal, or with no route."""
+    c = cond.detach().cpu().numpy() > 0.5
+    out = np.empty((c.shape[0], 1) + c.shape[2:], dtype=np.float32)
+    for i, (walls, start, goal) in enumerate(c):
+        s, g = np.argwhere(start), np.argwhere(goal)
+        if len(s) != 1 or len(g) != 1:
+            raise ValueError(f"row {i}: needs one start and one goal cell, got {len(s)} and {len(g)}")
+        route = astar(walls, tuple(int(v) for v in s[0]), tuple(int(v) for v in g[0]))
+        if route is None:
+            raise ValueError(f"row {i}: the maze has no start-goal route")
+        out[i, 0] = route_mask(route, walls.shape)
+    return torch.from_numpy(out * 2 - 1).to(cond.device)
