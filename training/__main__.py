@@ -86,8 +86,6 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--out", type=Path, default=Path("docs/results/learning_curves.md"))
 
     args = ap.parse_args(argv)
-    if getattr(args, "relabel", False) and not args.augment:
-        ap.error("--relabel needs --augment (it relabels the transformed mazes)")
     if getattr(args, "threads", None):
         torch.set_num_threads(args.threads)
 
@@ -108,10 +106,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume:  # continue the saved net's shape unless told otherwise
             overrides = {**resumed_model_shape(args.runs / name / "last.pt", args.store / f"{name}.pt"), **overrides}
         mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
-        tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
-                           warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay, seed=args.train_seed,
-                           augment=args.augment, relabel=args.relabel, precision=args.precision, eval_every=args.eval_every,
-                           ckpt_every=args.ckpt_every)
+        try:
+            tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+                               warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay,
+                               seed=args.train_seed, augment=args.augment, relabel=args.relabel,
+                               precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
+        except ValueError as e:
+            ap.error(str(e))
         run = RunConfig(table1_config(args.size, args.seed, args.density, args.n_train), mcfg, tcfg)
         st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,
                    store_file=args.store / f"{name}.pt", max_minutes=args.max_minutes,

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from genplanner.astar import astar, route_mask
+from genplanner.maze import Maze
 
 
 def dihedral(x: torch.Tensor, k: int) -> torch.Tensor:
@@ -26,16 +27,15 @@ def dihedral(x: torch.Tensor, k: int) -> torch.Tensor:
 
 def canonical_paths(cond: torch.Tensor) -> torch.Tensor:
     """(B, 1, H, W) path maps in {-1, 1}: the A* route of each maze of cond
-    ((B, 3, H, W) walls, start, goal one-hot channels).  Raises ValueError for a
-    row without exactly one start and one goal, or with no route."""
+    ((B, 3, H, W) walls, start, goal channels).  Raises MazeError (a ValueError)
+    for a row that is not a maze (:meth:`Maze.from_masks`), ValueError for one
+    with no route."""
     c = cond.detach().cpu().numpy() > 0.5
     out = np.empty((c.shape[0], 1) + c.shape[2:], dtype=np.float32)
     for i, (walls, start, goal) in enumerate(c):
-        s, g = np.argwhere(start), np.argwhere(goal)
-        if len(s) != 1 or len(g) != 1:
-            raise ValueError(f"row {i}: needs one start and one goal cell, got {len(s)} and {len(g)}")
-        route = astar(walls, tuple(int(v) for v in s[0]), tuple(int(v) for v in g[0]))
+        maze = Maze.from_masks(walls, start, goal)
+        route = astar(maze.walls, maze.start, maze.goal)
         if route is None:
             raise ValueError(f"row {i}: the maze has no start-goal route")
-        out[i, 0] = route_mask(route, walls.shape)
+        out[i, 0] = route_mask(route, maze.shape)
     return torch.from_numpy(out * 2 - 1).to(cond.device)

@@ -44,7 +44,7 @@ def test_relabelled_targets_are_shortest_routes_and_differ_from_transformed_ones
 def test_bad_rows_are_refused():
     cond = torch.zeros(1, 3, 8, 8)
     cond[0, 1, 0, 0] = 1
-    with pytest.raises(ValueError, match="one start and one goal"):
+    with pytest.raises(ValueError, match="exactly one goal cell"):
         canonical_paths(cond)
     cond[0, 2, 7, 7] = 1
     cond[0, 0, 6:, 6] = 1
@@ -71,4 +71,4 @@ def test_cli_refuses_relabel_without_augment(capsys):
     with pytest.raises(SystemExit) as e:
         main(["train", "--model", "flow", "--size", "8", "--relabel"])
     assert e.value.code == 2
-    assert "--relabel needs --augment" in capsys.readouterr().err
+    assert "relabel needs augment" in capsys.readouterr().err
