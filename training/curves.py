@@ -2,8 +2,9 @@
 
 Every exported card keeps its run's ``training.history``: one row per periodic
 evaluation (step, cumulative training seconds including curriculum parents,
-held-out validity / single-path on the first ``eval_mazes`` eval mazes, 10
-sampler steps) and an ``init_from`` row where a curriculum parent was loaded.
+CPU seconds where recorded, held-out validity / single-path on the first
+``eval_mazes`` eval mazes, 10 sampler steps) and an ``init_from`` row where a
+curriculum parent was loaded.
 A parent of the same kind and size (a net grown deeper) keeps its rows before
 its child's, so that curve goes on across the init row.
 This renders them as one markdown table per model.
@@ -26,8 +27,9 @@ def render(store: Path, names: list[str] | None = None) -> str:
     out = ["# Learning curves", "",
            "Held-out validity during training (first `eval_mazes` eval mazes of the Table-1 split, 10 sampler "
            "steps, EMA weights), from each card's `training.history`; written by `python -m training curves`. "
-           "CPU-hours = wall seconds × threads / 3600, counting the curriculum parents' compute; "
-           "pauses and the periodic evaluations are included.", ""]
+           "CPU-hours = the training processes' CPU time (all threads) / 3600, counting the curriculum "
+           "parents' compute and the periodic evaluations; rows written before that count existed "
+           "(session 8 and earlier) use wall seconds × threads / 3600, pauses included.", ""]
     for name in names:
         card = cards.get(name)
         if card is None:
@@ -43,7 +45,7 @@ def render(store: Path, names: list[str] | None = None) -> str:
                 + "".join(f"; then from {p}, step count from 0 again" for p in parents[1:]), "",
                 "| step | CPU-hours | loss | validity % | single-path % |", "|---|---|---|---|---|"]
         for h in curve_rows(card):
-            out.append(f"| {h['step']} | {h['seconds'] * threads / 3600:.3f} | {h.get('loss', float('nan')):.4f} "
+            out.append(f"| {h['step']} | {h.get('cpu_seconds', h['seconds'] * threads) / 3600:.3f} | {h.get('loss', float('nan')):.4f} "
                        f"| {h['validity']:.1f} | {h['single_path']:.1f} |")
         out.append("")
     return "\n".join(out)

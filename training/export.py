@@ -22,7 +22,7 @@ from genplanner.samplers import SAMPLERS
 
 from .data import ensure_dataset
 from .predict import predict, score
-from .train import RunConfig
+from .train import RunConfig, prior_cpu_seconds
 
 TIME_CONVENTION = ("data at t=0, noise at t=1; flow: x_t=(1-t)x0+t*x1, Euler from t=1 to 0; "
                    f"diff: DDPM step i in 0..{diffusion.T - 1} shown as t=(i+1)/T, cosine schedule; "
@@ -81,7 +81,7 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
         "parameters": count_params(model),
         "config": sd["config"],
         "training": {"steps": sd["step"], "seconds": round(sd["train_seconds"], 1),
-                     "cpu_hours": round(sd["train_seconds"] * torch.get_num_threads() / 3600, 3),
+                     "cpu_hours": round(prior_cpu_seconds(sd) / 3600, 3),
                      "threads": torch.get_num_threads(), "history": sd["history"]},
         "data_seed": run.data.seed,
         "eval": dict(metrics, steps=sampler.default_steps, split="eval", seed=0),

@@ -114,6 +114,7 @@ class State:
     opt: torch.optim.Optimizer
     step: int = 0
     train_seconds: float = 0.0
+    cpu_seconds: float = 0.0  # CPU time of the training process (all its threads; rank 0 under DDP), parents included
     history: list = field(default_factory=list)
     warmup_from: int = 0  # the step the lr warm-up counts from (0, or a warm restart's first step)
 
@@ -123,8 +124,20 @@ def save_checkpoint(path: Path, run: RunConfig, st: State) -> None:
     tmp = path.with_suffix(".tmp")
     torch.save({"config": asdict(run), "model": st.model.state_dict(), "ema": st.ema.state_dict(),
                 "opt": st.opt.state_dict(), "step": st.step, "train_seconds": st.train_seconds,
+                "cpu_seconds": st.cpu_seconds,
                 "history": st.history, "warmup_from": st.warmup_from}, tmp)
     tmp.replace(path)
+
+
+def prior_cpu_seconds(saved: dict) -> float:
+    """The CPU seconds a checkpoint (``cpu_seconds``) or a model card
+    (``training.cpu_hours``) says were spent on it.  Checkpoints written before
+    the count existed hold only wall seconds: they count one thread per second,
+    as the 1-thread CPU lanes ran."""
+    if "training" in saved:  # a model card
+        tr = saved["training"]
+        return 3600 * tr["cpu_hours"] if "cpu_hours" in tr else tr["seconds"]
+    return saved.get("cpu_seconds", saved["train_seconds"])
 
 
 def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
@@ -195,6 +208,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         ema.load_state_dict(sd["ema"])
         opt.load_state_dict(sd["opt"])
         st.step, st.train_seconds, st.history = sd["step"], sd["train_seconds"], sd["history"]
+        st.cpu_seconds = prior_cpu_seconds(sd)
         warmup_from = resume_warmup_from(tc, TrainConfig(**sd["config"]["train"]), st.step) or sd.get("warmup_from", 0)
         if rank == 0 and warmup_from and warmup_from == st.step:
             print(f"resumed at step {st.step} with a higher lr than the run left off with: warming up again")
@@ -203,6 +217,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         model.load_state_dict(weights)
         ema.load_state_dict(weights)
         st.step, st.train_seconds = card["training"]["steps"], card["training"]["seconds"]
+        st.cpu_seconds = prior_cpu_seconds(card)
         st.history = card["training"].get("history", [])
         warmup_from = st.step  # fresh optimizer: warm up again
         if rank == 0:
@@ -212,10 +227,12 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         if src.suffix == ".pt" and src.with_suffix(".json").exists():
             weights, card = load_weights_from_store(src)
             prior, parent_cfg = card["training"]["seconds"], card["config"]
+            st.cpu_seconds = prior_cpu_seconds(card)
             parent_hist = card["training"].get("history", [])
         else:
             sd = torch.load(src, map_location=device, weights_only=True)
             weights, prior, parent_cfg = sd["ema"], sd["train_seconds"], sd["config"]
+            st.cpu_seconds = prior_cpu_seconds(sd)
             parent_hist = sd.get("history", [])
         grown = load_grown(model, weights)  # the same net, or a deeper one (new blocks = identity)
         ema.load_state_dict(model.state_dict())
@@ -226,7 +243,8 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         # the same learning curve, continued: keep its rows; other parents (a
         # smaller size, another objective) measured something else
         same_task = (parent_cfg["data"]["size"] == run.data.size and parent_cfg["train"]["kind"] == tc.kind)
-        st.history = (list(parent_hist) if same_task else []) + [{"init_from": str(src), "seconds": prior}]
+        st.history = (list(parent_hist) if same_task else []) + [{"init_from": str(src), "seconds": prior,
+                                                                       "cpu_seconds": round(st.cpu_seconds, 1)}]
         if grown:
             st.history[-1]["grown_blocks"] = len(grown)
     st.warmup_from = warmup_from
@@ -241,6 +259,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         bar = tqdm(total=tc.steps, initial=st.step, desc=f"{tc.kind}-{run.data.size}", mininterval=5)
     t0 = time.time()
     seconds_at_start = st.train_seconds
+    c0, cpu_at_start = time.process_time(), st.cpu_seconds
     n = len(x0_all)
     done = False
     while st.step < tc.steps and not done:
@@ -269,6 +288,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
                 pe.lerp_(pm, 1 - tc.ema_decay)
         st.step += 1
         st.train_seconds = seconds_at_start + (time.time() - t0)
+        st.cpu_seconds = cpu_at_start + (time.process_time() - c0)
         if bar is not None:
             bar.update(1)
             bar.set_postfix(loss=f"{loss.item():.4f}", ips=f"{tc.batch_size * world * (st.step - start_step) / (time.time() - t0):.0f}")
@@ -277,7 +297,8 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
             ema.eval()
             out = predict(tc.kind, ema, ev, n=tc.eval_mazes, steps=10 if tc.kind != "cnn" else 1)
             row = summarize(score(ev, out))
-            st.history.append({"step": st.step, "seconds": round(st.train_seconds, 1), "loss": loss.item(),
+            st.history.append({"step": st.step, "seconds": round(st.train_seconds, 1),
+                               "cpu_seconds": round(st.cpu_seconds, 1), "loss": loss.item(),
                                "validity": row["validity"], "single_path": row["single_path"]})
             if bar is not None:
                 bar.write(f"step {st.step}: held-out validity {row['validity']:.1f}% single-path {row['single_path']:.1f}% "

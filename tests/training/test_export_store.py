@@ -88,6 +88,8 @@ def test_training_restarts_from_an_exported_model(how, tmp_path, data_dir):
     assert all(torch.equal(st.model.state_dict()[k], v) for k, v in exported.items() if k != "cond_keep")
     card = json.loads(out.with_suffix(".json").read_text())
     assert st.train_seconds >= card["training"]["seconds"]  # the parent's compute is counted
+    # and so is its CPU time: the card's CPU-hours are the parent's share of the new count
+    assert st.cpu_seconds > 3600 * card["training"]["cpu_hours"] >= 0
 
 
 def test_init_grows_a_deeper_net_from_an_exported_model(tmp_path, data_dir):

@@ -10,7 +10,7 @@ import torch
 from genplanner.nn.unet import UNet
 from training.objectives import loss_fn
 from training.predict import conditions, targets
-from training.train import RunConfig, State, dihedral, step_generator, train
+from training.train import RunConfig, State, dihedral, prior_cpu_seconds, step_generator, train
 from training.data import ensure_dataset
 from tiny_run import TINY_DATA, tiny_run
 
@@ -52,9 +52,10 @@ def test_each_kind_trains_and_loss_decreases(kind, tmp_path, data_dir):
 def test_exact_resume(tmp_path, data_dir):
     run6 = tiny_run("flow", steps=6)
     straight = train(run6, tmp_path / "straight", data_dir, progress=False)
-    train(replace(run6, train=replace(run6.train, steps=3)), tmp_path / "split", data_dir, progress=False)
+    half = train(replace(run6, train=replace(run6.train, steps=3)), tmp_path / "split", data_dir, progress=False)
     resumed = train(run6, tmp_path / "split", data_dir, resume=True, progress=False)
     assert resumed.step == 6
+    assert resumed.cpu_seconds > half.cpu_seconds > 0  # the CPU-time count goes on across the resume
     assert state_equal(straight.model.state_dict(), resumed.model.state_dict())
     assert state_equal(straight.ema.state_dict(), resumed.ema.state_dict())
     a = torch.load(tmp_path / "straight" / "last.pt", weights_only=True)
@@ -91,7 +92,8 @@ def test_checkpoint_is_weights_only_and_self_describing(tmp_path, data_dir):
     run = tiny_run("diff", steps=2, augment=True)
     train(run, tmp_path / "ck", data_dir, progress=False)
     sd = torch.load(tmp_path / "ck" / "last.pt", weights_only=True)
-    assert {"config", "model", "ema", "opt", "step", "train_seconds", "history"} <= set(sd)
+    assert {"config", "model", "ema", "opt", "step", "train_seconds", "cpu_seconds", "history"} <= set(sd)
+    assert sd["cpu_seconds"] > 0 and all(0 <= h["cpu_seconds"] <= sd["cpu_seconds"] for h in sd["history"])
     assert sd["step"] == 2
     assert is_primitive(sd["config"]) and is_primitive(sd["history"])
     assert sd["config"] == asdict(run)
@@ -157,3 +159,12 @@ def test_exact_resume_rewarms_only_when_the_schedule_raises_the_lr():
     assert resume_warmup_from(replace(saved, steps=200), saved, 50) == 0
     # a finished, cooled-down run extended: lr would jump from 0 to the peak
     assert resume_warmup_from(replace(saved, steps=300), saved, 100) == 100
+
+
+def test_prior_cpu_seconds_of_cards_and_checkpoints():
+    """The CPU time a run starts from: a card's CPU-hours, a checkpoint's count, or
+    (checkpoints from before the count) one thread per wall second."""
+    assert prior_cpu_seconds({"training": {"seconds": 10.0, "cpu_hours": 0.5}}) == 1800.0
+    assert prior_cpu_seconds({"training": {"seconds": 10.0}}) == 10.0
+    assert prior_cpu_seconds({"train_seconds": 10.0, "cpu_seconds": 25.0}) == 25.0
+    assert prior_cpu_seconds({"train_seconds": 10.0}) == 10.0
