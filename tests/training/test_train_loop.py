@@ -93,7 +93,8 @@ def test_checkpoint_is_weights_only_and_self_describing(tmp_path, data_dir):
     train(run, tmp_path / "ck", data_dir, progress=False)
     sd = torch.load(tmp_path / "ck" / "last.pt", weights_only=True)
     assert {"config", "model", "ema", "opt", "step", "train_seconds", "cpu_seconds", "history"} <= set(sd)
-    assert sd["cpu_seconds"] > 0 and all(0 <= h["cpu_seconds"] <= sd["cpu_seconds"] for h in sd["history"])
+    # history rows hold the count rounded to 0.1 s, so compare at that precision
+    assert sd["cpu_seconds"] > 0 and all(0 <= h["cpu_seconds"] <= round(sd["cpu_seconds"], 1) for h in sd["history"])
     assert sd["step"] == 2
     assert is_primitive(sd["config"]) and is_primitive(sd["history"])
     assert sd["config"] == asdict(run)
