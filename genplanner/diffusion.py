@@ -31,12 +31,19 @@ def cosine_alpha_bar(steps: int = T, s: float = 0.008) -> torch.Tensor:
 
 ALPHA_BAR = cosine_alpha_bar()
 # ᾱ looked up at i + 1, so that i = -1 (clean data) reads 1.0
-_TABLE = torch.cat([torch.ones(1, dtype=torch.float64), ALPHA_BAR]).to(torch.float32)
+_TABLE_64 = torch.cat([torch.ones(1, dtype=torch.float64), ALPHA_BAR])
+_TABLE = _TABLE_64.to(torch.float32)
 
 
 def alpha_bar(i: torch.Tensor) -> torch.Tensor:
     """ᾱ at integer steps i (any shape, long); i = -1 gives 1.0.  float32."""
     return _TABLE.to(i.device)[i.long() + 1]
+
+
+def snr(i: torch.Tensor) -> torch.Tensor:
+    """Signal-to-noise ratio ᾱ_i / (1 - ᾱ_i) at integer steps i (i >= 0).  float32."""
+    ab = _TABLE_64.to(i.device)[i.long() + 1]
+    return (ab / (1 - ab)).float()
 
 
 def model_time(i: torch.Tensor) -> torch.Tensor:

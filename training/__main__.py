@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from .data import TABLE1, ensure_dataset, parse_density, table1_config
+from .objectives import DIFF_WEIGHTINGS
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -43,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --augment: train on each transformed maze's own A* path (the eval split's "
                         "tie-break), not on the transformed path")
     t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto")
+    t.add_argument("--diff-weighting", choices=DIFF_WEIGHTINGS, default="uniform",
+                   help="diff only: uniform is the paper's ε-MSE; snr-trunc weighs step i by "
+                        "clamp(1/SNR, 1, 10) (an x0-error at high noise; training.objectives)")
     t.add_argument("--n-train", type=int, default=None,
                    help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
@@ -110,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
             tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                                warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay,
                                seed=args.train_seed, augment=args.augment, relabel=args.relabel,
+                               diff_weighting=args.diff_weighting,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
         except ValueError as e:
             ap.error(str(e))

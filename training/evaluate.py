@@ -62,6 +62,8 @@ def train_data_note(card: dict) -> str:
     train_cfg = card["config"].get("train", {})
     if train_cfg.get("augment"):
         notes.append("dihedral augmentation" + (", relabelled by A*" if train_cfg.get("relabel") else ""))
+    if train_cfg.get("diff_weighting", "uniform") != "uniform":
+        notes.append(f"{train_cfg['diff_weighting']} ε-loss weighting")
     return f" ({'; '.join(notes)})" if notes else ""
 
 

@@ -1,7 +1,8 @@
 """Training losses for the three model kinds (paper §4.2).
 
 - flow: x_t = (1 - t) x_0 + t x_1, t ~ U[0, 1], MSE to the velocity x_1 - x_0 (eq. 2, 4, 5)
-- diff: DDPM ε-prediction, i ~ U{0..T-1}, MSE to ε (eq. 1, 3)
+- diff: DDPM ε-prediction, i ~ U{0..T-1}, MSE to ε (eq. 1, 3), optionally
+        weighted per step (``diff_weight``, below)
 - cnn:  one pass from the condition, binary cross-entropy on the path logits
         (BCE rather than MSE: the output is then a calibrated logit whose sign
         is exactly the paper's "> 0" threshold)
@@ -15,9 +16,37 @@ import torch.nn.functional as F
 from genplanner import diffusion, flow
 
 KINDS = ("flow", "diff", "cnn")
+DIFF_WEIGHTINGS = ("uniform", "snr-trunc")
+SNR_TRUNC_CAP = 10.0
 
 
-def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+def diff_weight(weighting: str, i: torch.Tensor) -> torch.Tensor:
+    """(B,) per-sample weights of the ε-MSE at integer steps i.
+
+    uniform: 1 (the paper's loss).
+    snr-trunc: w_i = clamp(1 / SNR_i, 1, 10), normalised to mean 1 over i ~ U{0..T-1}.
+      Why: ‖ε̂ - ε‖² = SNR · ‖x̂₀ - x₀‖², so the plain ε-loss barely charges the
+      net for its data estimate at high noise (SNR << 1), the steps where a
+      few-step sampler chooses the route.  Weighting by 1/SNR there makes the
+      loss an x₀-error (Salimans & Ho's "truncated SNR", max(SNR, 1) · ‖x̂₀ - x₀‖²,
+      close to what the flow's velocity loss weighs); the cap of 10 keeps the
+      last steps (SNR -> 0, where x̂₀ is ill-posed) from dominating the batch.
+    """
+    if weighting == "uniform":
+        return torch.ones(i.shape, device=i.device)
+    if weighting == "snr-trunc":
+        w = (1 / diffusion.snr(i)).clamp(1, SNR_TRUNC_CAP)
+        return w / _snr_trunc_mean(str(i.device))
+    raise ValueError(f"diff weighting must be one of {DIFF_WEIGHTINGS}, got {weighting!r}")
+
+
+def _snr_trunc_mean(device: str) -> torch.Tensor:
+    all_i = torch.arange(diffusion.T)
+    return (1 / diffusion.snr(all_i)).clamp(1, SNR_TRUNC_CAP).mean().to(device)
+
+
+def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: torch.Generator,
+            diff_weighting: str = "uniform") -> torch.Tensor:
     b = x0.shape[0]
     if kind == "flow":
         x1 = torch.randn(x0.shape, generator=generator).to(x0)
@@ -28,7 +57,8 @@ def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: t
         eps = torch.randn(x0.shape, generator=generator).to(x0)
         i = torch.randint(0, diffusion.T, (b,), generator=generator).to(x0.device)
         pred = model(diffusion.q_sample(x0, eps, i), diffusion.model_time(i), cond)
-        return F.mse_loss(pred.float(), eps)
+        per_sample = (pred.float() - eps).pow(2).flatten(1).mean(1)
+        return (diff_weight(diff_weighting, i) * per_sample).mean()
     if kind == "cnn":
         logits = model(torch.zeros_like(x0), torch.zeros(b, device=x0.device), cond)
         return F.binary_cross_entropy_with_logits(logits.float(), (x0 > 0).float())

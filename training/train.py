@@ -31,7 +31,7 @@ from genplanner.nn.unet import UNet, UNetConfig, check_size
 
 from .augment import canonical_paths, dihedral
 from .data import DataConfig, ensure_dataset
-from .objectives import KINDS, loss_fn
+from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
 from .predict import conditions, predict, score, targets
 
 
@@ -50,6 +50,7 @@ class TrainConfig:
     augment: bool = False  # random dihedral transform of each batch
     relabel: bool = False  # with augment: the transformed mazes' own A* paths as targets (training.augment)
     precision: str = "auto"  # fp32 | bf16 | auto (bf16 on CUDA or AMX CPUs)
+    diff_weighting: str = "uniform"  # diff only: per-step ε-loss weights (training.objectives.diff_weight)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -57,6 +58,10 @@ class TrainConfig:
     def __post_init__(self):
         if self.relabel and not self.augment:
             raise ValueError("relabel needs augment: it relabels the transformed mazes")
+        if self.diff_weighting not in DIFF_WEIGHTINGS:
+            raise ValueError(f"diff weighting must be one of {DIFF_WEIGHTINGS}, got {self.diff_weighting!r}")
+        if self.diff_weighting != "uniform" and self.kind != "diff":
+            raise ValueError("a diff weighting other than uniform is for --model diff only")
 
 
 @dataclass(frozen=True)
@@ -277,7 +282,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         for group in opt.param_groups:
             group["lr"] = lr
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-            loss = loss_fn(tc.kind, net, x0, cond, g)
+            loss = loss_fn(tc.kind, net, x0, cond, g, tc.diff_weighting)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip:
