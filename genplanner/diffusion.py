@@ -31,8 +31,7 @@ def cosine_alpha_bar(steps: int = T, s: float = 0.008) -> torch.Tensor:
 
 ALPHA_BAR = cosine_alpha_bar()
 # ᾱ looked up at i + 1, so that i = -1 (clean data) reads 1.0
-_TABLE_64 = torch.cat([torch.ones(1, dtype=torch.float64), ALPHA_BAR])
-_TABLE = _TABLE_64.to(torch.float32)
+_TABLE = torch.cat([torch.ones(1, dtype=torch.float64), ALPHA_BAR]).to(torch.float32)
 
 
 def alpha_bar(i: torch.Tensor) -> torch.Tensor:
@@ -42,8 +41,8 @@ def alpha_bar(i: torch.Tensor) -> torch.Tensor:
 
 def snr(i: torch.Tensor) -> torch.Tensor:
     """Signal-to-noise ratio ᾱ_i / (1 - ᾱ_i) at integer steps i (i >= 0).  float32."""
-    ab = _TABLE_64.to(i.device)[i.long() + 1]
-    return (ab / (1 - ab)).float()
+    ab = alpha_bar(i)
+    return ab / (1 - ab)
 
 
 def model_time(i: torch.Tensor) -> torch.Tensor:

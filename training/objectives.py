@@ -35,14 +35,15 @@ def diff_weight(weighting: str, i: torch.Tensor) -> torch.Tensor:
     if weighting == "uniform":
         return torch.ones(i.shape, device=i.device)
     if weighting == "snr-trunc":
-        w = (1 / diffusion.snr(i)).clamp(1, SNR_TRUNC_CAP)
-        return w / _snr_trunc_mean(str(i.device))
+        return _snr_trunc(i) / _SNR_TRUNC_MEAN
     raise ValueError(f"diff weighting must be one of {DIFF_WEIGHTINGS}, got {weighting!r}")
 
 
-def _snr_trunc_mean(device: str) -> torch.Tensor:
-    all_i = torch.arange(diffusion.T)
-    return (1 / diffusion.snr(all_i)).clamp(1, SNR_TRUNC_CAP).mean().to(device)
+def _snr_trunc(i: torch.Tensor) -> torch.Tensor:
+    return (1 / diffusion.snr(i)).clamp(1, SNR_TRUNC_CAP)
+
+
+_SNR_TRUNC_MEAN = float(_snr_trunc(torch.arange(diffusion.T)).mean())
 
 
 def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: torch.Generator,
