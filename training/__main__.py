@@ -1,4 +1,4 @@
-"""``python -m training {data,train,eval,export,curves} ...`` — see README."""
+"""``python -m training {data,train,reflow,eval,export,curves} ...`` — see README."""
 from __future__ import annotations
 
 import argparse
@@ -47,6 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--diff-weighting", choices=DIFF_WEIGHTINGS, default="uniform",
                    help="diff only: uniform is the paper's ε-MSE; snr-trunc weighs step i by "
                         "clamp(1/SNR, 1, 10) (an x0-error at high noise; training.objectives)")
+    t.add_argument("--couplings", type=Path, default=None,
+                   help="flow only: train on reflow pairs (noise, verified teacher plan) from `reflow` "
+                        "instead of independent noise (training.reflow)")
+    t.add_argument("--t1-fraction", type=float, default=0.0,
+                   help="flow only: share of rows trained at t=1, the one-step sampler's only call")
     t.add_argument("--n-train", type=int, default=None,
                    help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
@@ -67,6 +72,15 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--no-progress", action="store_true")
     _common(t)
 
+    r = sub.add_parser("reflow", help="reflow couplings: noises and the verified plans a FlowPlanner makes from them")
+    r.add_argument("--teacher", type=Path, required=True, help="an exported FlowPlanner, e.g. model_store/flow-48.pt")
+    r.add_argument("--out", type=Path, required=True, help="the couplings .npz to write")
+    r.add_argument("--steps", type=int, default=10, help="the teacher's Euler steps")
+    r.add_argument("--tries", type=int, default=4, help="noises drawn per maze until a plan is valid and single-path")
+    r.add_argument("--limit", type=int, default=None, help="only the first N train mazes")
+    r.add_argument("--n-train", type=int, default=None, help="train mazes (default: Table 1's count)")
+    _common(r)
+
     e = sub.add_parser("eval", help="the paper's tables on the committed checkpoints")
     e.add_argument("--store", type=Path, default=Path("model_store"))
     e.add_argument("--out", type=Path, default=Path("docs/results"))
@@ -82,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     x.add_argument("--refresh-latency", action="store_true",
                    help="only re-measure the per-call latency in every card of --store")
     x.add_argument("--store", type=Path, default=Path("model_store"))
+    x.add_argument("--name", default=None,
+                   help="store name (default KIND-SIZE[-CONDITIONING]; one checkpoint only), e.g. flow-48-reflow")
     x.add_argument("--eval-mazes", type=int, default=None, help="score the card on the first N eval mazes (default all)")
     _common(x)
 
@@ -110,11 +126,20 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume:  # continue the saved net's shape unless told otherwise
             overrides = {**resumed_model_shape(args.runs / name / "last.pt", args.store / f"{name}.pt"), **overrides}
         mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
+        teacher = ""
+        if args.couplings is not None:
+            from .reflow import load_couplings
+            try:
+                teacher = load_couplings(args.couplings)[1]["teacher_sha256"]
+            except (OSError, ValueError) as e:
+                ap.error(f"--couplings: {e}")
         try:
             tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                                warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay,
                                seed=args.train_seed, augment=args.augment, relabel=args.relabel,
                                diff_weighting=args.diff_weighting,
+                               couplings=str(args.couplings or ""), couplings_teacher=teacher,
+                               t1_fraction=args.t1_fraction,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
         except ValueError as e:
             ap.error(str(e))
@@ -131,11 +156,40 @@ def main(argv: list[str] | None = None) -> int:
         if args.refresh_latency:
             print("\n".join(refresh_latency(args.store)))
             return 0
+        if args.name and len(args.checkpoints) != 1:
+            ap.error("--name exports exactly one checkpoint")
         for ck in args.checkpoints:
-            out = export(ck, args.store, args.data_dir, eval_mazes=args.eval_mazes)
+            out = export(ck, args.store, args.data_dir, name=args.name, eval_mazes=args.eval_mazes)
             card = json.loads(out.with_suffix(".json").read_text())
             print(f"{out}: validity {card['eval']['validity']:.1f}% single-path {card['eval']['single_path']:.1f}% "
                   f"({card['eval']['n']} mazes, {card['default_steps']} steps)")
+        return 0
+
+    if args.cmd == "reflow":
+        import time
+        from .export import sha256
+        from .reflow import make_couplings, save_couplings
+        card_path = args.teacher.with_suffix(".json")
+        if not args.teacher.exists() or not card_path.exists():
+            ap.error(f"--teacher: {args.teacher} and its card {card_path} must both exist")
+        card = json.loads(card_path.read_text())
+        if card.get("kind") != "flow":
+            ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
+        cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
+        teacher = torch.jit.load(str(args.teacher), map_location="cpu").eval()
+        train_split = ensure_dataset(cfg, args.data_dir)["train"]
+        n = len(train_split["walls"]) if args.limit is None else min(args.limit, len(train_split["walls"]))
+        t0 = time.time()
+        try:
+            pairs = make_couplings(teacher, train_split, steps=args.steps, tries=args.tries, seed=args.seed, n=n)
+        except ValueError as e:
+            ap.error(str(e))
+        meta = {"teacher": str(args.teacher), "teacher_sha256": sha256(args.teacher), "steps": args.steps,
+                "tries": args.tries, "seed": args.seed, "mazes": n, "data": asdict(cfg)}
+        save_couplings(args.out, pairs, meta)
+        first = int((pairs["tries_used"] == 1).sum())
+        print(json.dumps({"out": str(args.out), "pairs": len(pairs["maze_index"]), "mazes": n,
+                          "first_try": first, "seconds": round(time.time() - t0, 1)}))
         return 0
 
     if args.cmd == "curves":

@@ -142,10 +142,12 @@ def generate(cfg: DataConfig, workers: int | None = None) -> dict[str, dict[str,
     return {"train": tr, "eval": ev}
 
 
-def save_npz(path: Path, arrays: dict[str, np.ndarray], cfg: DataConfig) -> None:
-    """Compressed .npz with a fixed timestamp (byte-identical for equal data)."""
+def write_npz(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
+    """Compressed .npz of arrays plus a JSON ``config`` member, with a fixed
+    timestamp (byte-identical for equal data), written atomically."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = dict(arrays, config=np.frombuffer(json.dumps(asdict(cfg), sort_keys=True).encode(), np.uint8))
+    arrays = dict(arrays, config=np.frombuffer(json.dumps(meta, sort_keys=True).encode(), np.uint8))
     tmp = path.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name in sorted(arrays):
@@ -157,11 +159,29 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray], cfg: DataConfig) -> None
     tmp.replace(path)
 
 
+def read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """(arrays, the JSON ``config`` member) of a file from :func:`write_npz`."""
+    try:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError(f"{path}: not an .npz file")
+        with z:
+            if "config" not in z.files:
+                raise ValueError(f"{path}: no config member (not written by training.data.write_npz)")
+            arrays = {k: z[k] for k in z.files if k != "config"}
+            meta = json.loads(z["config"].tobytes().decode())
+    except (zipfile.BadZipFile, EOFError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: unreadable ({e})") from e
+    return arrays, meta
+
+
+def save_npz(path: Path, arrays: dict[str, np.ndarray], cfg: DataConfig) -> None:
+    write_npz(path, arrays, asdict(cfg))
+
+
 def load_npz(path: Path) -> tuple[dict[str, np.ndarray], DataConfig]:
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files if k != "config"}
-        cfg = DataConfig.from_dict(json.loads(z["config"].tobytes().decode()))
-    return arrays, cfg
+    arrays, meta = read_npz(path)
+    return arrays, DataConfig.from_dict(meta)
 
 
 def dataset_paths(data_dir: Path, cfg: DataConfig) -> dict[str, Path]:

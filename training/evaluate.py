@@ -64,6 +64,10 @@ def train_data_note(card: dict) -> str:
         notes.append("dihedral augmentation" + (", relabelled by A*" if train_cfg.get("relabel") else ""))
     if train_cfg.get("diff_weighting", "uniform") != "uniform":
         notes.append(f"{train_cfg['diff_weighting']} ε-loss weighting")
+    if train_cfg.get("couplings"):
+        notes.append("reflow couplings")
+    if train_cfg.get("t1_fraction"):
+        notes.append(f"{train_cfg['t1_fraction']:.0%} of rows at t=1")
     return f" ({'; '.join(notes)})" if notes else ""
 
 

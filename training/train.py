@@ -21,6 +21,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel as DDP
@@ -33,6 +34,7 @@ from .augment import canonical_paths, dihedral
 from .data import DataConfig, ensure_dataset
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
 from .predict import conditions, predict, score, targets
+from .reflow import load_couplings
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,9 @@ class TrainConfig:
     relabel: bool = False  # with augment: the transformed mazes' own A* paths as targets (training.augment)
     precision: str = "auto"  # fp32 | bf16 | auto (bf16 on CUDA or AMX CPUs)
     diff_weighting: str = "uniform"  # diff only: per-step ε-loss weights (training.objectives.diff_weight)
+    couplings: str = ""  # flow only: a reflow couplings .npz (training.reflow); "" = independent noise
+    couplings_teacher: str = ""  # the sha256 of the teacher those couplings must come from ("" = any)
+    t1_fraction: float = 0.0  # flow only: share of rows trained at t = 1 (the 1-step sampler's call)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -62,6 +67,12 @@ class TrainConfig:
             raise ValueError(f"diff weighting must be one of {DIFF_WEIGHTINGS}, got {self.diff_weighting!r}")
         if self.diff_weighting != "uniform" and self.kind != "diff":
             raise ValueError("a diff weighting other than uniform is for --model diff only")
+        if (self.couplings or self.t1_fraction) and self.kind != "flow":
+            raise ValueError("couplings and t1_fraction are for --model flow only")
+        if self.couplings and self.relabel:
+            raise ValueError("relabel replaces the targets with A* paths; reflow couplings bring their own")
+        if not 0.0 <= self.t1_fraction <= 1.0:
+            raise ValueError(f"t1_fraction must be in [0, 1], got {self.t1_fraction}")
 
 
 @dataclass(frozen=True)
@@ -169,6 +180,23 @@ def resumed_model_shape(ckpt: Path, store_file: Path | None = None) -> dict:
     return {k: cfg[k] for k in SHAPE_FIELDS if k in cfg}
 
 
+def coupled_batches(tc: TrainConfig, data_cfg: DataConfig, tr: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(x0, x1, cond) tensors of a reflow couplings file, checked against the
+    run: made on this run's train split, by the teacher it names."""
+    pairs, meta = load_couplings(Path(tc.couplings))
+    if "data" not in meta or DataConfig.from_dict(meta["data"]) != data_cfg:
+        raise ValueError(f"{tc.couplings} was made on another dataset ({meta.get('data')}) than this run's")
+    if tc.couplings_teacher and meta["teacher_sha256"] != tc.couplings_teacher:
+        raise ValueError(f"{tc.couplings} comes from teacher {meta['teacher_sha256'][:12]}, "
+                         f"not the run's {tc.couplings_teacher[:12]}: regenerate it with that teacher")
+    idx = pairs["maze_index"]
+    if len(idx) == 0 or idx.min() < 0 or idx.max() >= len(tr["walls"]):
+        raise ValueError(f"{tc.couplings}: maze indices outside the train split (or no pairs)")
+    x0 = torch.from_numpy(pairs["x0"][:, None].astype(np.float32))
+    x1 = torch.from_numpy(pairs["x1"][:, None].astype(np.float32))
+    return x0, x1, conditions(tr, idx)
+
+
 def _ddp_setup() -> tuple[int, int]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -194,7 +222,11 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
     if rank != 0:
         data = ensure_dataset(run.data, data_dir)
     tr, ev = data["train"], data["eval"]
-    x0_all, cond_all = targets(tr, slice(None)), conditions(tr, slice(None))
+    x1_all = None
+    if tc.couplings:
+        x0_all, x1_all, cond_all = coupled_batches(tc, run.data, tr)
+    else:
+        x0_all, cond_all = targets(tr, slice(None)), conditions(tr, slice(None))
 
     with torch.random.fork_rng(devices=[]):
         # initial weights from the run's seed: the same config gives the same run,
@@ -271,18 +303,22 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         g = step_generator(tc.seed, st.step, rank)
         idx = torch.randint(0, n, (tc.batch_size,), generator=g)
         x0, cond = x0_all[idx], cond_all[idx]
+        x1 = None if x1_all is None else x1_all[idx]
         if tc.augment:
             k = int(torch.randint(0, 8, (1,), generator=g))
             x0, cond = dihedral(x0, k), dihedral(cond, k)
+            x1 = None if x1 is None else dihedral(x1, k)
             if tc.relabel and k:
                 x0 = canonical_paths(cond)
         x0 = x0.to(device).contiguous(memory_format=torch.channels_last)
         cond = cond.to(device).contiguous(memory_format=torch.channels_last)
+        if x1 is not None:
+            x1 = x1.to(device).contiguous(memory_format=torch.channels_last)
         lr = lr_at(tc, st.step, warmup_from)
         for group in opt.param_groups:
             group["lr"] = lr
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-            loss = loss_fn(tc.kind, net, x0, cond, g, tc.diff_weighting)
+            loss = loss_fn(tc.kind, net, x0, cond, g, tc.diff_weighting, x1=x1, t1_fraction=tc.t1_fraction)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip:

@@ -181,3 +181,8 @@ def test_results_tables_flag_a_model_trained_beyond_table1():
     relabelled = dict(card(table1_config(48)), config=dict(card(table1_config(48))["config"],
                                                             train={"augment": True, "relabel": True}))
     assert train_data_note(relabelled) == " (dihedral augmentation, relabelled by A*)"
+    trained = lambda **train: dict(card(table1_config(16)), config=dict(card(table1_config(16))["config"],  # noqa: E731
+                                                                     train=train))
+    assert train_data_note(trained(t1_fraction=0.5)) == " (50% of rows at t=1)"
+    assert train_data_note(trained(couplings="c.npz", t1_fraction=0.25)) == " (reflow couplings; 25% of rows at t=1)"
+    assert train_data_note(trained(couplings="", t1_fraction=0.0)) == ""
