@@ -36,16 +36,15 @@ def make_couplings(teacher, arrays: dict[str, np.ndarray], steps: int = 10, trie
 
     Returns ``maze_index`` (K,) int32 rows of ``arrays``, ``x1`` (K, H, W)
     float32 noises, ``x0`` (K, H, W) int8 plans in {-1, 1}, and ``tries_used``
-    (K,) int8 (1 = the first noise worked).  Try k of every batch draws its
-    noise from one generator seeded by (seed, batch start, k), so the pairs do
-    not depend on which other mazes needed retries."""
+    (K,) int8 (1 = the first noise worked).  Try k of the batch that starts at
+    row lo draws the noises of its still-unplanned mazes from a generator seeded
+    by (seed, lo, k), so the same teacher, split and seed give the same pairs."""
     if tries < 1:
         raise ValueError(f"tries must be >= 1, got {tries}")
     n = len(arrays["walls"]) if n is None else min(n, len(arrays["walls"]))
     keep_idx, keep_x1, keep_x0, keep_try = [], [], [], []
     for lo in range(0, n, batch_size):
-        rows = np.arange(lo, min(n, lo + batch_size))
-        todo = rows
+        todo = np.arange(lo, min(n, lo + batch_size))
         for k in range(tries):
             if len(todo) == 0:
                 break
