@@ -59,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--base-channels", type=int, default=None)
     t.add_argument("--res-blocks", type=int, default=None,
                    help="res blocks per level (default 1; --resume keeps the saved run's; above the --init parent's grows it)")
+    t.add_argument("--attn-levels", type=int, nargs="+", default=None,
+                   help="U-Net levels with self-attention after each block (0 = full resolution; default 3). "
+                        "With --init, attention the weights lack starts as the identity")
     t.add_argument("--eval-every", type=int, default=500)
     t.add_argument("--ckpt-every", type=int, default=250)
     t.add_argument("--train-seed", type=int, default=0)
@@ -121,11 +124,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "train":
         from .train import RunConfig, TrainConfig, model_config_for, resumed_model_shape, train
         name = args.name or f"{args.model}-{args.size}" + ("" if args.conditioning == "all" else f"-{args.conditioning}")
-        overrides = {k: v for k, v in (("base_channels", args.base_channels), ("res_blocks", args.res_blocks))
-                     if v is not None}
+        attn = tuple(sorted(set(args.attn_levels))) if args.attn_levels is not None else None
+        overrides = {k: v for k, v in (("base_channels", args.base_channels), ("res_blocks", args.res_blocks),
+                                       ("attn_levels", attn)) if v is not None}
         if args.resume:  # continue the saved net's shape unless told otherwise
             overrides = {**resumed_model_shape(args.runs / name / "last.pt", args.store / f"{name}.pt"), **overrides}
-        mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
+        try:
+            mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
+        except ValueError as e:
+            ap.error(str(e))
         teacher = ""
         if args.couplings is not None:
             from .reflow import load_couplings

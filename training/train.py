@@ -164,20 +164,21 @@ def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
     return {k: v for k, v in weights.items() if k != "cond_keep"}, card
 
 
-SHAPE_FIELDS = ("base_channels", "res_blocks")  # the model fields the train CLI can override
+SHAPE_FIELDS = ("base_channels", "res_blocks", "attn_levels")  # the model fields the train CLI can override
 
 
 def resumed_model_shape(ckpt: Path, store_file: Path | None = None) -> dict:
-    """The base_channels / res_blocks of the run a ``--resume`` continues: its
-    runs/ checkpoint, else the exported model's card; {} when neither exists.
-    So a grown (deeper) run resumes as itself without repeating --res-blocks."""
+    """The base_channels / res_blocks / attn_levels of the run a ``--resume``
+    continues: its runs/ checkpoint, else the exported model's card; {} when
+    neither exists. So a grown run resumes as itself without repeating
+    --res-blocks or --attn-levels."""
     if Path(ckpt).exists():
         cfg = torch.load(ckpt, map_location="cpu", weights_only=True)["config"]["model"]
     elif store_file is not None and Path(store_file).with_suffix(".json").exists():
         cfg = json.loads(Path(store_file).with_suffix(".json").read_text())["config"]["model"]
     else:
         return {}
-    return {k: cfg[k] for k in SHAPE_FIELDS if k in cfg}
+    return {k: tuple(cfg[k]) if isinstance(cfg[k], list) else cfg[k] for k in SHAPE_FIELDS if k in cfg}
 
 
 def coupled_batches(tc: TrainConfig, data_cfg: DataConfig, tr: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

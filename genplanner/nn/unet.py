@@ -37,6 +37,14 @@ class UNetConfig:
     # "all", "walls", "start_goal" or "none"; hidden channels are zeroed.
     conditioning: str = "all"
 
+    def __post_init__(self) -> None:
+        levels = len(self.channel_mults)
+        bad = [a for a in self.attn_levels if not 0 <= a < levels]
+        if bad:
+            raise ValueError(f"attn_levels {bad} outside the U-Net's levels 0..{levels - 1}")
+        if self.res_blocks < 1:
+            raise ValueError(f"res_blocks must be at least 1, got {self.res_blocks}")
+
     @property
     def downsample_factor(self) -> int:
         return 2 ** (len(self.channel_mults) - 1)

@@ -90,3 +90,24 @@ def test_missing_non_block_weight_is_refused():
     del sd["stem.weight"]
     with pytest.raises(ValueError, match="not part of a level's block"):
         load_grown(UNet(replace(SHALLOW, res_blocks=2)), sd)
+
+
+def test_new_attention_levels_start_as_the_identity():
+    """Attention added at a level that had none (attn_levels (1,) -> (0, 1)),
+    together with a deeper net, still computes the parent's function."""
+    old = randomised(SHALLOW)
+    new = UNet(replace(SHALLOW, res_blocks=2, attn_levels=(0, 1))).eval()
+    grown = load_grown(new, old.state_dict())
+    # level 0 gains attention after each of its 2 down blocks and 2 up blocks
+    assert {p for p in grown if p.startswith(("down.0.attn.", "up.1.attn."))} == {
+        "down.0.attn.0", "down.0.attn.1", "up.1.attn.0", "up.1.attn.1"}
+    x, t, cond = inputs(4, 8)
+    with torch.no_grad():
+        a, b = old(x, t, cond), new(x, t, cond)
+    assert a.abs().mean() > 0.1
+    torch.testing.assert_close(b, a, rtol=1e-5, atol=1e-5)
+
+
+def test_attention_is_not_removed_by_growth():
+    with pytest.raises(ValueError, match="only growing deeper"):
+        load_grown(UNet(replace(SHALLOW, attn_levels=())), randomised(SHALLOW).state_dict())

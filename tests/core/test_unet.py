@@ -149,3 +149,13 @@ def test_config_roundtrip():
     d["channel_mults"] = list(d["channel_mults"])
     d["attn_levels"] = list(d["attn_levels"])
     assert UNetConfig.from_dict(d) == cfg
+
+
+@pytest.mark.parametrize("bad, message", [
+    (dict(attn_levels=(4,)), "outside the U-Net's levels 0..3"),
+    (dict(attn_levels=(-1,)), "outside"),
+    (dict(res_blocks=0), "at least 1"),
+])
+def test_config_refuses_impossible_shapes(bad, message):
+    with pytest.raises(ValueError, match=message):
+        UNetConfig(channel_mults=(1, 2, 4, 8), **bad)

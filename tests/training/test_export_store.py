@@ -139,5 +139,5 @@ def test_resume_keeps_the_shape_of_a_grown_run(tmp_path, data_dir):
     train(deep, tmp_path / "run", data_dir, progress=False)
     out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
     assert resumed_model_shape(tmp_path / "run" / "last.pt")["res_blocks"] == 2
-    assert resumed_model_shape(tmp_path / "none.pt", out) == {"base_channels": 8, "res_blocks": 2}
+    assert resumed_model_shape(tmp_path / "none.pt", out) == {"base_channels": 8, "res_blocks": 2, "attn_levels": (1,)}
     assert resumed_model_shape(tmp_path / "none.pt", tmp_path / "store" / "missing.pt") == {}
