@@ -141,3 +141,23 @@ def test_resume_keeps_the_shape_of_a_grown_run(tmp_path, data_dir):
     assert resumed_model_shape(tmp_path / "run" / "last.pt")["res_blocks"] == 2
     assert resumed_model_shape(tmp_path / "none.pt", out) == {"base_channels": 8, "res_blocks": 2, "attn_levels": (1,)}
     assert resumed_model_shape(tmp_path / "none.pt", tmp_path / "store" / "missing.pt") == {}
+
+
+def test_resume_keeps_grown_attention_levels(tmp_path, data_dir):
+    """A run grown with more attention levels resumes as itself (a tuple, as the
+    config wants, whether read from the checkpoint or from the card)."""
+    run = tiny_run("flow", steps=2)
+    wide = replace(run, model=replace(run.model, attn_levels=(0, 1)))
+    train(wide, tmp_path / "run", data_dir, progress=False)
+    out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
+    assert resumed_model_shape(tmp_path / "run" / "last.pt")["attn_levels"] == (0, 1)
+    assert resumed_model_shape(tmp_path / "none.pt", out)["attn_levels"] == (0, 1)
+
+
+def test_cli_refuses_attention_outside_the_net(tmp_path, capsys):
+    from training.__main__ import main
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--model", "flow", "--size", "8", "--attn-levels", "4", "--steps", "1",
+              "--data-dir", str(tmp_path), "--runs", str(tmp_path / "runs")])
+    assert e.value.code == 2
+    assert "outside the U-Net's levels 0..3" in capsys.readouterr().err
