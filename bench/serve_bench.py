@@ -152,17 +152,14 @@ def raw_floor(store: Path, name: str, card: dict, steps: int, batches: list[int]
               mazes, min_time_s: float) -> dict:
     """FLOPs per call and the median time of one sampler step (the work of one
     batched model call in the server) at each batch size, in this process."""
-    import warnings
-
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
+    from genplanner import exported
     from genplanner.samplers import SAMPLERS
 
     torch.set_num_threads(threads)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        module = torch.jit.load(str(store / f"{name}.pt"), map_location="cpu").eval()
+    module = exported.load(store / f"{name}.pt")
     sampler = SAMPLERS[card["kind"]]
     n = int(card["grid_size"])
     conds = torch.stack([torch.from_numpy(m.padded(n, n).condition()) for m in mazes])

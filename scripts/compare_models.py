@@ -18,6 +18,7 @@ from pathlib import Path
 
 import torch
 
+from genplanner import exported
 from training.data import generate_split, table1_config
 from training.evaluate import evaluate
 
@@ -43,8 +44,7 @@ def main() -> None:
         if shown.returncode != 0:
             raise SystemExit(f"cannot read {rel} at {args.base}: {shown.stderr.decode().strip()}")
         old_path.write_bytes(shown.stdout)
-        models = {"old": torch.jit.load(str(old_path), map_location="cpu").eval(),
-                  "new": torch.jit.load(str(ROOT / rel), map_location="cpu").eval()}
+        models = {"old": exported.load(old_path), "new": exported.load(ROOT / rel)}
         for seed in args.seeds:
             arrays = generate_split(table1_config(size, seed=seed), "eval", workers=1)
             for label, module in models.items():

@@ -11,12 +11,12 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
+from genplanner import exported
 from genplanner.samplers import SAMPLERS, initial_noise
 
 from .errors import ServiceError
@@ -64,10 +64,7 @@ def load_model(pt_path: Path) -> LoadedModel:
         raise RuntimeError(f"model card {card_path}: kind {card['kind']!r} is not one of {sorted(SAMPLERS)}")
     if "sha256" in card and hashlib.sha256(pt_path.read_bytes()).hexdigest() != card["sha256"]:
         raise RuntimeError(f"{pt_path} does not match the sha256 in its card")
-    with warnings.catch_warnings():  # TorchScript is deprecated upstream but is our export format
-        warnings.simplefilter("ignore", DeprecationWarning)
-        module = torch.jit.load(str(pt_path), map_location="cpu")
-    module.eval()
+    module = exported.load(pt_path)
     return LoadedModel(str(card["name"]), card["kind"], int(card["grid_size"]), card, module)
 
 

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import torch
 
+from genplanner import exported
+
 from .data import TABLE1, ensure_dataset, parse_density, table1_config
 from .objectives import DIFF_WEIGHTINGS
 
@@ -102,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     x.add_argument("--name", default=None,
                    help="store name (default KIND-SIZE[-CONDITIONING]; one checkpoint only), e.g. flow-48-reflow")
     x.add_argument("--eval-mazes", type=int, default=None, help="score the card on the first N eval mazes (default all)")
+    x.add_argument("--storage", choices=["float16", "float32"], default="float16",
+                   help="dtype the weights are stored in (loaded back as float32; genplanner.exported)")
     _common(x)
 
     c = sub.add_parser("curves", help="learning curves (validity vs CPU-hours) from the model cards")
@@ -166,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.name and len(args.checkpoints) != 1:
             ap.error("--name exports exactly one checkpoint")
         for ck in args.checkpoints:
-            out = export(ck, args.store, args.data_dir, name=args.name, eval_mazes=args.eval_mazes)
+            out = export(ck, args.store, args.data_dir, name=args.name, eval_mazes=args.eval_mazes,
+                         storage=args.storage)
             card = json.loads(out.with_suffix(".json").read_text())
             print(f"{out}: validity {card['eval']['validity']:.1f}% single-path {card['eval']['single_path']:.1f}% "
                   f"({card['eval']['n']} mazes, {card['default_steps']} steps)")
@@ -183,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
         if card.get("kind") != "flow":
             ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
         cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
-        teacher = torch.jit.load(str(args.teacher), map_location="cpu").eval()
+        teacher = exported.load(args.teacher)
         train_split = ensure_dataset(cfg, args.data_dir)["train"]
         n = len(train_split["walls"]) if args.limit is None else min(args.limit, len(train_split["walls"]))
         t0 = time.time()

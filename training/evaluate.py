@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from genplanner import exported
 from genplanner.maze import Maze
 from genplanner.metrics import summarize
 from genplanner.verifier import best_of
@@ -47,7 +48,7 @@ def load_model(store: Path, name: str):
     path = store / f"{name}.pt"
     if not path.exists():
         return None
-    return torch.jit.load(str(path), map_location="cpu").eval(), json.loads(path.with_suffix(".json").read_text())
+    return exported.load(path), json.loads(path.with_suffix(".json").read_text())
 
 
 def train_data_note(card: dict) -> str:

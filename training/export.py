@@ -1,6 +1,7 @@
 """Export a training checkpoint's EMA weights as TorchScript + a JSON model card.
 
-The exported module has the fixed signature
+The weights are stored as float16 (``genplanner.exported``; loaded back as
+float32). The exported module has the fixed signature
     forward(x_t: (B,1,H,W) float32, t: (B,) float32, cond: (B,3,H,W) float32) -> (B,1,H,W)
 for every kind (the CNN ignores x_t and t), so the service needs no per-kind
 code beyond the sampler named in the card.
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from genplanner import diffusion
+from genplanner import diffusion, exported
 from genplanner.metrics import summarize
 from genplanner.nn.unet import UNet, count_params
 from genplanner.samplers import SAMPLERS
@@ -49,7 +50,7 @@ def call_latency_ms(module, size: int, batch: int, repeats: int = 5) -> float:
 
 
 def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None,
-           eval_mazes: int | None = None) -> Path:
+           eval_mazes: int | None = None, storage: str = exported.DEFAULT_STORAGE) -> Path:
     sd = torch.load(ckpt_path, map_location="cpu", weights_only=True)
     run = RunConfig.from_dict(sd["config"])
     kind, size = run.train.kind, run.data.size
@@ -63,10 +64,10 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
     # write model and card under temporary names, then rename both, so a
     # service never sees a new model beside an old card (sha256 mismatch)
     tmp_model = store / f".{name}.pt.tmp"
-    scripted.save(str(tmp_model))
+    exported.save(scripted, tmp_model, storage)
     sampler = SAMPLERS[kind]
     ev = ensure_dataset(run.data, data_dir)["eval"]
-    loaded = torch.jit.load(str(tmp_model))
+    loaded = exported.load(tmp_model)  # the card scores the file as every reader will load it
     outputs = predict(kind, loaded, ev, n=eval_mazes, steps=sampler.default_steps)
     metrics = summarize(score(ev, outputs))
     card = {
@@ -79,6 +80,7 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
         "time_convention": TIME_CONVENTION,
         "conditioning": run.model.conditioning,
         "parameters": count_params(model),
+        "weights_storage": storage,
         "config": sd["config"],
         "training": {"steps": sd["step"], "seconds": round(sd["train_seconds"], 1),
                      "cpu_hours": round(prior_cpu_seconds(sd) / 3600, 3),
@@ -105,7 +107,7 @@ def refresh_latency(store: Path) -> list[str]:
     lines = []
     for card_path in sorted(Path(store).glob("*.json")):
         card = json.loads(card_path.read_text())
-        module = torch.jit.load(str(card_path.with_suffix(".pt"))).eval()
+        module = exported.load(card_path.with_suffix(".pt"))
         size = card["grid_size"]
         card["latency_ms_per_call"] = {"batch_1": round(call_latency_ms(module, size, 1, repeats=9), 2),
                                        "batch_64": round(call_latency_ms(module, size, 64), 2),

@@ -26,6 +26,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel as DDP
 
+from genplanner import exported
 from genplanner.metrics import summarize
 from genplanner.nn.grow import load_grown
 from genplanner.nn.unet import UNet, UNetConfig, check_size
@@ -159,7 +160,7 @@ def prior_cpu_seconds(saved: dict) -> float:
 def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
     """(state_dict, card) of an exported TorchScript model."""
     card = json.loads(store_file.with_suffix(".json").read_text())
-    weights = torch.jit.load(str(store_file), map_location="cpu").state_dict()
+    weights = exported.load(store_file).state_dict()
     # TorchScript keeps non-persistent buffers (UNet.cond_keep, rebuilt from the config) in its state_dict
     return {k: v for k, v in weights.items() if k != "cond_keep"}, card
 

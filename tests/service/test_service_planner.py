@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
+from svc_helpers import tiny_unet, write_model
 
-from genplanner import codec
+from genplanner import codec, exported
 from genplanner.metrics import evaluate_plan
 from service.batcher import Batcher, JobResult
 from service.errors import ServiceError
@@ -62,6 +64,19 @@ def test_registry_refuses_a_file_that_does_not_match_its_card(store, tmp_path):
     (tmp_path / "flow-8.json").write_text(card)
     with pytest.raises(RuntimeError, match="sha256"):
         Registry.load(tmp_path)
+
+
+def test_registry_serves_a_float16_file_in_float32(tmp_path):
+    """Exports store float16 weights (genplanner.exported); the service runs them as float32."""
+    net = tiny_unet("flow", 5)
+    write_model(tmp_path, "flow-8", "flow", 8, torch.jit.script(net))
+    exported.save(torch.jit.script(net), tmp_path / "flow-8.pt")  # the same model, as export writes it
+    module = Registry.load(tmp_path).models["flow-8"].module
+    assert {p.dtype for p in module.parameters()} == {torch.float32}
+    net.load_state_dict({k: v.half().float() for k, v in net.state_dict().items()})
+    x, t, cond = torch.randn(2, 1, 8, 8), torch.rand(2), (torch.rand(2, 3, 8, 8) < 0.3).float()
+    with torch.inference_mode():
+        assert torch.equal(module(x, t, cond), net(x, t, cond))
 
 
 def test_prepare_checks_steps_and_samples(store, planner_for):

@@ -9,6 +9,7 @@ from dataclasses import asdict, replace
 import pytest
 import torch
 
+from genplanner import exported
 from genplanner.nn.unet import UNet
 from genplanner.samplers import SAMPLERS
 from tiny_run import tiny_run
@@ -17,7 +18,7 @@ from training.train import RunConfig, resumed_model_shape, train
 
 CARD_FIELDS = {"name", "kind", "grid_size", "sampler", "default_steps", "max_steps", "time_convention",
                "conditioning", "parameters", "config", "training", "data_seed", "eval",
-               "latency_ms_per_call", "sha256", "torch_version", "exported_at"}
+               "latency_ms_per_call", "sha256", "torch_version", "exported_at", "weights_storage"}
 
 
 @pytest.fixture(scope="module")
@@ -56,11 +57,15 @@ def test_export_card_hash_and_scripted_equals_eager(kind, conditioning, tmp_path
     assert "t=0" in card["time_convention"] and "t=1" in card["time_convention"]
     assert card["sha256"] == hashlib.sha256(out.read_bytes()).hexdigest()
 
+    assert card["weights_storage"] == "float16"
+    assert {p.dtype for p in torch.jit.load(str(out)).parameters()} == {torch.float16}  # on disk
+
     sd = torch.load(ckpt, weights_only=True)
     eager = UNet(run.model).eval()
-    eager.load_state_dict(sd["ema"])
+    # the file holds the EMA weights rounded to float16; the eager net with the same rounding is the reference
+    eager.load_state_dict({k: v.half().float() for k, v in sd["ema"].items()})
     assert card["parameters"] == sum(p.numel() for p in eager.parameters())
-    loaded = torch.jit.load(str(out))
+    loaded = exported.load(out)
     x, t, c = inputs(3, 8)
     with torch.no_grad():
         expected = eager(x, t, c)
@@ -70,7 +75,21 @@ def test_export_card_hash_and_scripted_equals_eager(kind, conditioning, tmp_path
     # the exported module carries the EMA weights, not the raw ones
     scripted_sd = loaded.state_dict()
     assert not all(torch.equal(sd["model"][k], v) for k, v in sd["ema"].items())
-    assert all(torch.equal(scripted_sd[k], v) for k, v in sd["ema"].items())
+    assert all(torch.equal(scripted_sd[k], v.half().float()) for k, v in sd["ema"].items())
+
+
+def test_export_float32_storage_keeps_the_exact_weights(tmp_path, data_dir):
+    run = tiny_run("flow", steps=3)
+    train(run, tmp_path / "run", data_dir, progress=False)
+    ckpt = tmp_path / "run" / "last.pt"
+    half = export(ckpt, tmp_path / "half", data_dir, eval_mazes=4)
+    full = export(ckpt, tmp_path / "full", data_dir, eval_mazes=4, storage="float32")
+    assert json.loads(full.with_suffix(".json").read_text())["weights_storage"] == "float32"
+    sd = torch.load(ckpt, weights_only=True)["ema"]
+    loaded = exported.load(full).state_dict()
+    assert all(torch.equal(loaded[k], v) for k, v in sd.items())
+    # weights are most of the file, so half precision saves a large share of it even for a tiny net
+    assert half.stat().st_size < 0.8 * full.stat().st_size
 
 
 @pytest.mark.parametrize("how", ["resume", "init"])
@@ -80,12 +99,12 @@ def test_training_restarts_from_an_exported_model(how, tmp_path, data_dir):
     run = tiny_run("flow", steps=3)
     train(run, tmp_path / "run", data_dir, progress=False)
     out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
-    exported = torch.jit.load(str(out)).state_dict()
+    weights = exported.load(out).state_dict()
     longer = replace(run, train=replace(run.train, steps=4, lr=0.0))  # lr 0: the weights stay as loaded
     kw = dict(resume=True, store_file=out) if how == "resume" else dict(init=out)
     st = train(longer, tmp_path / "next", data_dir, progress=False, **kw)
     assert st.step == 4
-    assert all(torch.equal(st.model.state_dict()[k], v) for k, v in exported.items() if k != "cond_keep")
+    assert all(torch.equal(st.model.state_dict()[k], v) for k, v in weights.items() if k != "cond_keep")
     card = json.loads(out.with_suffix(".json").read_text())
     assert st.train_seconds >= card["training"]["seconds"]  # the parent's compute is counted
     # and so is its CPU time: the card's CPU-hours are the parent's share of the new count
@@ -98,7 +117,7 @@ def test_init_grows_a_deeper_net_from_an_exported_model(tmp_path, data_dir):
     run = tiny_run("flow", steps=20, warmup=0, lr=3e-3)
     train(run, tmp_path / "run", data_dir, progress=False)
     out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
-    parent = torch.jit.load(str(out)).eval()
+    parent = exported.load(out)
     deeper = replace(run, model=replace(run.model, res_blocks=2), train=replace(run.train, steps=1, lr=0.0))
     st = train(deeper, tmp_path / "deep", data_dir, init=out, progress=False)
     init_rows = [h for h in st.history if "init_from" in h]
