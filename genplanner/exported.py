@@ -2,8 +2,9 @@
 
 A 4-block U-Net holds 4.7M parameters: 19 MB as float32, 9.7 MB as float16.
 Sampling runs in float32 (the samplers, the service and the eval all feed
-float32 tensors), so ``load`` casts the weights back up on the way in; an
-fp16-rounded weight differs from the trained one by at most 2^-11 relative.
+float32 tensors), so ``load`` casts the weights back up on the way in. A
+weight rounded to float16 is off by at most 2^-11 of itself (by under 3e-8 for
+the few below 6e-5 in magnitude, which float16 holds as subnormals).
 A float32 file (every model exported before this format) loads unchanged.
 Every reader of ``model_store/*.pt`` goes through ``load``: training (eval,
 export, --init, reflow), the service, the benchmarks.
@@ -41,4 +42,3 @@ def load(path: Path) -> torch.jit.ScriptModule:
         module = torch.jit.load(str(path), map_location="cpu")
     module.float()
     return module.eval()
-

@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     x.add_argument("--name", default=None,
                    help="store name (default KIND-SIZE[-CONDITIONING]; one checkpoint only), e.g. flow-48-reflow")
     x.add_argument("--eval-mazes", type=int, default=None, help="score the card on the first N eval mazes (default all)")
-    x.add_argument("--storage", choices=["float16", "float32"], default="float16",
+    x.add_argument("--storage", choices=sorted(exported.STORAGE), default=exported.DEFAULT_STORAGE,
                    help="dtype the weights are stored in (loaded back as float32; genplanner.exported)")
     _common(x)
 
