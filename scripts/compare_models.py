@@ -13,16 +13,19 @@ from __future__ import annotations
 
 import argparse
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
 import torch
 
-from genplanner import exported
-from training.data import generate_split, table1_config
-from training.evaluate import evaluate
-
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # runs from a checkout without `pip install -e .`
+    sys.path.insert(0, str(ROOT))
+
+from genplanner import exported  # noqa: E402
+from training.data import generate_split, table1_config  # noqa: E402
+from training.evaluate import evaluate  # noqa: E402
 
 
 def main() -> None:
