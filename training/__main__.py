@@ -54,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
                         "instead of independent noise (training.reflow)")
     t.add_argument("--t1-fraction", type=float, default=0.0,
                    help="flow only: share of rows trained at t=1, the one-step sampler's only call")
+    t.add_argument("--length-power", type=float, default=0.0,
+                   help="draw train mazes with probability proportional to (A* path length)^P, "
+                        "favouring long routes (0: uniform, the paper's; still Table 1's mazes)")
     t.add_argument("--n-train", type=int, default=None,
                    help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
@@ -150,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
                                seed=args.train_seed, augment=args.augment, relabel=args.relabel,
                                diff_weighting=args.diff_weighting,
                                couplings=str(args.couplings or ""), couplings_teacher=teacher,
-                               t1_fraction=args.t1_fraction,
+                               t1_fraction=args.t1_fraction, length_power=args.length_power,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
         except ValueError as e:
             ap.error(str(e))

@@ -69,6 +69,8 @@ def train_data_note(card: dict) -> str:
         notes.append("reflow couplings")
     if train_cfg.get("t1_fraction"):
         notes.append(f"{train_cfg['t1_fraction']:.0%} of rows at t=1")
+    if train_cfg.get("length_power"):
+        notes.append(f"mazes drawn ∝ path length^{train_cfg['length_power']:g}")
     return f" ({'; '.join(notes)})" if notes else ""
 
 

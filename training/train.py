@@ -57,6 +57,7 @@ class TrainConfig:
     couplings: str = ""  # flow only: a reflow couplings .npz (training.reflow); "" = independent noise
     couplings_teacher: str = ""  # the sha256 of the teacher those couplings must come from ("" = any)
     t1_fraction: float = 0.0  # flow only: share of rows trained at t = 1 (the 1-step sampler's call)
+    length_power: float = 0.0  # draw train mazes with probability ∝ (A* path length)^p; 0 = uniform (the paper's)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -74,6 +75,10 @@ class TrainConfig:
             raise ValueError("relabel replaces the targets with A* paths; reflow couplings bring their own")
         if not 0.0 <= self.t1_fraction <= 1.0:
             raise ValueError(f"t1_fraction must be in [0, 1], got {self.t1_fraction}")
+        if not 0.0 <= self.length_power <= 4.0:
+            raise ValueError(f"length_power must be in [0, 4], got {self.length_power}")
+        if self.length_power and self.couplings:
+            raise ValueError("length_power draws from the Table 1 train split; reflow couplings are another set")
 
 
 @dataclass(frozen=True)
@@ -118,6 +123,23 @@ def resume_warmup_from(tc: TrainConfig, saved: TrainConfig, step: int) -> int:
     had reached -- a cooled-down run extended with more steps -- and then from
     here, so Adam's state is not hit by a jump from ~0 to the peak lr."""
     return step if lr_at(tc, step) > lr_at(saved, step) + 1e-12 else 0
+
+
+def batch_indices(g: torch.Generator, n: int, batch: int, weights: torch.Tensor | None = None) -> torch.Tensor:
+    """Rows of one batch: uniform with replacement, or (weights) drawn in proportion
+    to them.  Why weights: flow-48's failures are mostly the long routes (median
+    A* length 64.5 among its 18 failures on 300 validation mazes, 42 over all), so
+    ``length_power`` shows the net those more often; still Table 1's mazes."""
+    if weights is None:
+        return torch.randint(0, n, (batch,), generator=g)
+    return torch.multinomial(weights, batch, replacement=True, generator=g)
+
+
+def length_weights(lengths: np.ndarray, power: float) -> torch.Tensor | None:
+    """(N,) sampling weights ∝ length^power, None for the uniform draw."""
+    if not power:
+        return None
+    return torch.from_numpy(np.maximum(lengths, 1).astype(np.float64)) ** power
 
 
 def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
@@ -300,10 +322,11 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
     seconds_at_start = st.train_seconds
     c0, cpu_at_start = time.process_time(), st.cpu_seconds
     n = len(x0_all)
+    weights = length_weights(tr["length"], tc.length_power)
     done = False
     while st.step < tc.steps and not done:
         g = step_generator(tc.seed, st.step, rank)
-        idx = torch.randint(0, n, (tc.batch_size,), generator=g)
+        idx = batch_indices(g, n, tc.batch_size, weights)
         x0, cond = x0_all[idx], cond_all[idx]
         x1 = None if x1_all is None else x1_all[idx]
         if tc.augment:
