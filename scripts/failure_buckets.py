@@ -1,0 +1,118 @@
+"""Where a planner fails: invalid plans by A* route length, on validation mazes.
+
+    python scripts/failure_buckets.py MODEL [MODEL ...] [--seed 1] [--limit 300] [--steps 10]
+
+MODEL is an exported file (``model_store/flow-48.pt``) or ``REV:PATH`` read from
+git (``HEAD:model_store/flow-48.pt``), so a candidate and the committed net can
+be set side by side. Every model runs on the same mazes and the same noise
+(``training.predict``, scored by ``genplanner.metrics``). Seed 1 is the
+validation split used for choosing models; seed 0 is the eval split the tables
+report. For each length bucket it prints mazes, invalid plans and the failure
+rate; for the invalid plans, how many cells of the A* route the plan misses.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # runs from a checkout without `pip install -e .`
+    sys.path.insert(0, str(ROOT))
+
+from genplanner import exported  # noqa: E402
+from genplanner.metrics import summarize  # noqa: E402
+from training.data import generate_split, table1_config  # noqa: E402
+from training.predict import predict, score  # noqa: E402
+
+EDGES = (30, 45, 60)  # bucket edges in A* moves: < 30, 30-44, 45-59, >= 60
+
+
+def bucket_labels(edges=EDGES) -> list[str]:
+    labels = [f"<{edges[0]}"]
+    labels += [f"{a}-{b - 1}" for a, b in zip(edges, edges[1:])]
+    return labels + [f">={edges[-1]}"]
+
+
+def failure_table(lengths: np.ndarray, valid: np.ndarray, edges=EDGES) -> list[tuple[str, int, int]]:
+    """(label, mazes, invalid) per length bucket."""
+    which = np.digitize(lengths, edges)
+    return [(label, int((which == b).sum()), int(((which == b) & ~valid).sum()))
+            for b, label in enumerate(bucket_labels(edges))]
+
+
+def missed_cells(arrays, outputs: np.ndarray, i: int) -> int:
+    """Cells of maze i's A* route (start and goal excluded) the plan leaves out."""
+    route = arrays["path"][i].astype(bool) & ~arrays["start"][i].astype(bool) & ~arrays["goal"][i].astype(bool)
+    return int((route & (outputs[i] <= 0)).sum())
+
+
+def _read(spec: str, tmp: Path, suffix: str) -> Path:
+    """The file behind spec (PATH or REV:PATH) with its suffix swapped to suffix."""
+    if ":" in spec and not Path(spec).exists():
+        rev, rel = spec.split(":", 1)
+        rel = str(Path(rel).with_suffix(suffix))
+        shown = subprocess.run(["git", "show", f"{rev}:{rel}"], cwd=ROOT, capture_output=True)
+        if shown.returncode != 0:
+            raise SystemExit(f"cannot read {rel} at {rev}: {shown.stderr.decode().strip()}")
+        path = tmp / f"{len(list(tmp.iterdir()))}{suffix}"
+        path.write_bytes(shown.stdout)
+        return path
+    return Path(spec).with_suffix(suffix)
+
+
+def load(spec: str, tmp: Path):
+    """(module, card) of an exported model; the card is the .json beside it."""
+    return exported.load(_read(spec, tmp, ".pt")), json.loads(_read(spec, tmp, ".json").read_text())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("models", nargs="+", help="exported .pt files or REV:PATH")
+    ap.add_argument("--seed", type=int, default=1, help="maze seed (1: validation, 0: the eval split)")
+    ap.add_argument("--limit", type=int, default=300)
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--edges", type=int, nargs="+", default=list(EDGES),
+                    help="bucket edges in A* moves (default 30 45 60)")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    edges = tuple(sorted(args.edges))
+    torch.set_num_threads(args.threads)
+    with tempfile.TemporaryDirectory() as tmp:
+        modules = [(spec, load(spec, Path(tmp))) for spec in args.models]
+    sizes = {int(card["grid_size"]) for _, (_, card) in modules}
+    if len(sizes) > 1:
+        raise SystemExit(f"models of different grid sizes: {sorted(sizes)}")
+    size = sizes.pop()
+    arrays = generate_split(table1_config(size, seed=args.seed), "eval", workers=1)
+    n = min(args.limit, len(arrays["walls"]))
+    lengths = arrays["length"][:n]
+    print(f"{n} mazes of {size}x{size}, seed {args.seed}, {args.steps} steps; "
+          f"buckets by A* moves: " + ", ".join(f"{lab} {cnt}" for lab, cnt, _ in
+                                               failure_table(lengths, np.ones(n, bool), edges)))
+    for spec, (module, card) in modules:
+        kind = card["kind"]
+        out = predict(kind, module, arrays, n=n, steps=args.steps, seed=0)
+        res = score(arrays, out)
+        valid = np.array([r.validity for r in res])
+        rows = failure_table(lengths, valid, edges)
+        missed = [missed_cells(arrays, out, i) for i in np.flatnonzero(~valid)]
+        row = summarize(res)
+        print(f"{spec}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
+              f"LR {row['length_ratio'] or float('nan'):.3f} BR {row['branch_rate']:.2f} %, "
+              f"{int((~valid).sum())} invalid")
+        print("  invalid by length: " + ", ".join(
+            f"{lab} {bad}/{cnt} ({100 * bad / cnt:.1f} %)" if cnt else f"{lab} 0/0" for lab, cnt, bad in rows))
+        if missed:
+            print(f"  A* cells missed by invalid plans: median {int(np.median(missed))}, "
+                  f">= 7 in {sum(m >= 7 for m in missed)} of {len(missed)}")
+
+
+if __name__ == "__main__":
+    main()

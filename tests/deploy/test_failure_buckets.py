@@ -1,0 +1,55 @@
+"""scripts/failure_buckets.py counts invalid plans per A* length bucket, on the
+same mazes and noise for every model it is given."""
+from __future__ import annotations
+
+import importlib.util
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SPEC = importlib.util.spec_from_file_location("failure_buckets", ROOT / "scripts" / "failure_buckets.py")
+fb = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(fb)
+
+
+def test_buckets_split_at_the_edges_and_count_only_invalid_plans():
+    lengths = np.array([5, 29, 30, 44, 45, 59, 60, 99])
+    valid = np.array([True, False, True, False, False, True, False, False])
+    assert fb.failure_table(lengths, valid, (30, 45, 60)) == [
+        ("<30", 2, 1), ("30-44", 2, 1), ("45-59", 2, 1), (">=60", 2, 2)]
+
+
+def test_missed_cells_leave_out_start_and_goal():
+    z = np.zeros((1, 4, 4), np.uint8)
+    path, start, goal = z.copy(), z.copy(), z.copy()
+    path[0, 0, :] = 1
+    start[0, 0, 0] = goal[0, 0, 3] = 1
+    out = -np.ones((1, 4, 4), np.float32)
+    out[0, 0, 1] = 1.0
+    assert fb.missed_cells({"path": path, "start": start, "goal": goal}, out, 0) == 1
+
+
+def test_a_model_and_its_committed_file_fail_on_the_same_mazes():
+    if subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    if subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "model_store/diff-8.pt"], cwd=ROOT).returncode:
+        pytest.skip("model_store/diff-8.pt differs from HEAD in this working tree")
+    out = subprocess.run([sys.executable, "scripts/failure_buckets.py", "model_store/diff-8.pt",
+                          "HEAD:model_store/diff-8.pt", "--limit", "20", "--edges", "8", "12"],
+                         cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert out.startswith("20 mazes of 8x8, seed 1, 10 steps")
+    rows = re.findall(r"invalid by length: (.+)", out)
+    assert len(rows) == 2 and rows[0] == rows[1], out
+    assert [lab for lab in re.findall(r"(<8|8-11|>=12) \d+/\d+", rows[0])] == ["<8", "8-11", ">=12"]
+
+
+def test_a_missing_revision_fails_loudly():
+    proc = subprocess.run([sys.executable, "scripts/failure_buckets.py", "no-such-rev:model_store/flow-8.pt"],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert "cannot read model_store/flow-8.pt at no-such-rev" in proc.stderr
