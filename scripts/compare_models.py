@@ -6,7 +6,9 @@ The old model is read from git (``git show BASE:model_store/NAME.pt``), the new
 one from ``model_store/``. Both are scored with ``training.evaluate.evaluate``
 on the same mazes and noise: seed 0 is the Table-1 eval split (what the tables
 report), seed 1 the same generator with another seed (validation mazes, for
-choosing without looking at the eval split). Keep the new file only if it wins;
+choosing without looking at the eval split), seed 2 a second validation split
+(the committed nets have won gates on seed 1, so score candidates on seed 2 too:
+``--seeds 1 2``). Keep the new file only if it wins;
 otherwise ``git checkout model_store/NAME.pt model_store/NAME.json``.
 """
 from __future__ import annotations
