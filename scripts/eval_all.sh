@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Rebuild every table in docs/results/ from the committed models, in two
 # 1-thread lanes (two 1-thread processes beat one 2-thread one on this CPU),
-# then the learning curves.  ~12 minutes on 2 cores.  Usage: bash scripts/eval_all.sh [LOG]
+# then the learning curves.  ~12 minutes on 2 cores before flow-48 was guided (session 27;
+# its rows now cost up to twice as much; not re-timed).  Usage: bash scripts/eval_all.sh [LOG]
 set -eu
 log=${1:-/dev/stdout}
 {
   python3 -m training eval --tables 2 --sizes 8 16 32 --threads 1
   python3 -m training eval --tables verifier --sizes 8 16 32 --limit 300 --threads 1
+  python3 -m training eval --tables 2 --sizes 48 --no-guidance --threads 1  # the plain nets, beside the guided ones
 } >> "$log" 2>&1 &
 a=$!
 {

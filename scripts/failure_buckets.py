@@ -28,6 +28,7 @@ if str(ROOT) not in sys.path:  # runs from a checkout without `pip install -e .`
     sys.path.insert(0, str(ROOT))
 
 from genplanner import exported  # noqa: E402
+from genplanner.guidance import Guided, guide_entry  # noqa: E402
 from genplanner.metrics import summarize  # noqa: E402
 from training.data import generate_split, table1_config  # noqa: E402
 from training.predict import predict, score  # noqa: E402
@@ -68,9 +69,21 @@ def _read(spec: str, tmp: Path, suffix: str) -> Path:
     return Path(spec).with_suffix(suffix)
 
 
-def load(spec: str, tmp: Path):
-    """(module, card) of an exported model; the card is the .json beside it."""
-    return exported.load(_read(spec, tmp, ".pt")), json.loads(_read(spec, tmp, ".json").read_text())
+def load(spec: str, tmp: Path, guidance: bool = True):
+    """(model, card) of an exported model; the card is the .json beside it. A card
+    that names a guide (``genplanner.guidance``) gives the guided planner, the guide
+    read from the same revision, unless ``guidance`` is off."""
+    module = exported.load(_read(spec, tmp, ".pt"))
+    card = json.loads(_read(spec, tmp, ".json").read_text())
+    entry = guide_entry(card) if guidance else None
+    if entry is None:
+        return module, {k: v for k, v in card.items() if k != "guidance"}
+    if ":" in spec and not Path(spec).exists():
+        rev, rel = spec.split(":", 1)
+        guide_spec = f"{rev}:{(Path(rel).parent / entry['guide']).as_posix()}"
+    else:
+        guide_spec = str(Path(spec).parent / entry["guide"])
+    return Guided(module, exported.load(_read(guide_spec, tmp, ".pt")), float(entry["weight"])), card
 
 
 def main() -> None:
@@ -82,11 +95,12 @@ def main() -> None:
     ap.add_argument("--edges", type=int, nargs="+", default=list(EDGES),
                     help="bucket edges in A* moves (default 30 45 60)")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--no-guidance", action="store_true", help="plain nets, even where a card names a guide")
     args = ap.parse_args()
     edges = tuple(sorted(args.edges))
     torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as tmp:
-        modules = [(spec, load(spec, Path(tmp))) for spec in args.models]
+        modules = [(spec, load(spec, Path(tmp), not args.no_guidance)) for spec in args.models]
     sizes = {int(card["grid_size"]) for _, (_, card) in modules}
     if len(sizes) > 1:
         raise SystemExit(f"models of different grid sizes: {sorted(sizes)}")
@@ -105,7 +119,8 @@ def main() -> None:
         rows = failure_table(lengths, valid, edges)
         missed = [missed_cells(arrays, out, i) for i in np.flatnonzero(~valid)]
         row = summarize(res)
-        print(f"{spec}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
+        guided = f" (guided, w = {card['guidance']['weight']:g})" if card.get("guidance") else ""
+        print(f"{spec}{guided}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
               f"LR {row['length_ratio'] or float('nan'):.3f} BR {row['branch_rate']:.2f} %, "
               f"{int((~valid).sum())} invalid")
         print("  invalid by length: " + ", ".join(

@@ -5,6 +5,11 @@ the grid size and the sampler's step bounds.  Requests name a kind; the
 registry picks the smallest model of that kind whose grid fits the maze.
 Models trained with a reduced condition (``conditioning != "all"``, the
 ablations) are loaded and may be asked for by name, but are never the default.
+A card that names an autoguidance guide (``model_store/guides/``, see
+``genplanner.guidance``) is served guided: the loaded module makes both
+network calls, so batching and sampling need nothing else.  The same net
+without its guide is served as ``<name>-unguided`` (half the compute per
+step; asked for by name, never the default).
 """
 from __future__ import annotations
 
@@ -16,7 +21,7 @@ from pathlib import Path
 
 import torch
 
-from genplanner import exported
+from genplanner.guidance import Guided, load_planner
 from genplanner.samplers import SAMPLERS, initial_noise
 
 from .errors import ServiceError
@@ -39,7 +44,7 @@ class LoadedModel:
 
     @property
     def is_default(self) -> bool:
-        return self.card.get("conditioning", "all") == "all"
+        return self.card.get("conditioning", "all") == "all" and "unguided_of" not in self.card
 
     @property
     def max_steps(self) -> int:
@@ -64,8 +69,17 @@ def load_model(pt_path: Path) -> LoadedModel:
         raise RuntimeError(f"model card {card_path}: kind {card['kind']!r} is not one of {sorted(SAMPLERS)}")
     if "sha256" in card and hashlib.sha256(pt_path.read_bytes()).hexdigest() != card["sha256"]:
         raise RuntimeError(f"{pt_path} does not match the sha256 in its card")
-    module = exported.load(pt_path)
+    module, card = load_planner(pt_path, card)  # checks the guide's sha256 too
     return LoadedModel(str(card["name"]), card["kind"], int(card["grid_size"]), card, module)
+
+
+def unguided(model: LoadedModel) -> LoadedModel | None:
+    """``<name>-unguided``: a guided model's own net alone (None if not guided)."""
+    if not isinstance(model.module, Guided):
+        return None
+    card = {k: v for k, v in model.card.items() if k != "guidance"}
+    card.update(name=f"{model.name}-unguided", unguided_of=model.name)
+    return LoadedModel(card["name"], model.kind, model.grid_size, card, model.module.good)
 
 
 def warm_up(model: LoadedModel, calls: int = 2) -> None:
@@ -94,6 +108,10 @@ class Registry:
                 continue
             models.append(load_model(pt))
             log.info("loaded model %s", models[-1].name)
+            plain = unguided(models[-1])
+            if plain is not None:
+                models.append(plain)
+                log.info("loaded model %s (guide: %s)", models[-2].name, models[-2].card["guidance"]["guide"])
         return cls(models)
 
     def choose(self, model: str, height: int, width: int) -> LoadedModel:

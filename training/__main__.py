@@ -1,4 +1,4 @@
-"""``python -m training {data,train,reflow,eval,export,curves} ...`` — see README."""
+"""``python -m training {data,train,reflow,eval,export,guide,curves} ...`` — see README."""
 from __future__ import annotations
 
 import argparse
@@ -97,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--limit", type=int, default=None, help="evaluate only the first N eval mazes")
     e.add_argument("--sizes", type=int, nargs="+", default=None, help="grid sizes for Table 2 / verifier (default all)")
     e.add_argument("--figures", action="store_true", help="also render the Fig. 4/5/6 PNGs")
+    e.add_argument("--no-guidance", action="store_true",
+                   help="sample every planner without the guide its card names (files get an _unguided suffix)")
     _common(e)
 
     x = sub.add_parser("export", help="TorchScript + model card into model_store/")
@@ -110,6 +112,17 @@ def main(argv: list[str] | None = None) -> int:
     x.add_argument("--storage", choices=sorted(exported.STORAGE), default=exported.DEFAULT_STORAGE,
                    help="dtype the weights are stored in (loaded back as float32; genplanner.exported)")
     _common(x)
+
+    gd = sub.add_parser("guide", help="give an exported planner an autoguidance guide (training.guide)")
+    gd.add_argument("name", help="the planner in --store, e.g. flow-48")
+    gd.add_argument("--guide", type=Path, default=None,
+                    help="an exported net of the same kind and size (and its card beside it), e.g. an older export")
+    gd.add_argument("--weight", type=float, default=2.0, help="guidance weight w >= 1 (default 2; 1 = no guidance)")
+    gd.add_argument("--source", default="", help="where the guide came from, for the card (e.g. a git revision)")
+    gd.add_argument("--remove", action="store_true", help="drop the planner's guide instead")
+    gd.add_argument("--store", type=Path, default=Path("model_store"))
+    gd.add_argument("--eval-mazes", type=int, default=None, help="score the guided planner on the first N eval mazes")
+    _common(gd)
 
     c = sub.add_parser("curves", help="learning curves (validity vs CPU-hours) from the model cards")
     c.add_argument("--store", type=Path, default=Path("model_store"))
@@ -178,6 +191,24 @@ def main(argv: list[str] | None = None) -> int:
             card = json.loads(out.with_suffix(".json").read_text())
             print(f"{out}: validity {card['eval']['validity']:.1f}% single-path {card['eval']['single_path']:.1f}% "
                   f"({card['eval']['n']} mazes, {card['default_steps']} steps)")
+        return 0
+
+    if args.cmd == "guide":
+        from .guide import attach, remove
+        if args.remove:
+            print(f"{args.name}: guide removed" if remove(args.store, args.name) else f"{args.name} had no guide")
+            return 0
+        if args.guide is None:
+            ap.error("guide: --guide PATH is required (or --remove)")
+        try:
+            entry = attach(args.store, args.name, args.guide, args.weight, args.data_dir,
+                           eval_mazes=args.eval_mazes, source=args.source)
+        except ValueError as e:
+            ap.error(str(e))
+        ev = entry["eval"]
+        print(f"{args.name} guided by {entry['guide']} (w = {entry['weight']:g}): validity {ev['validity']:.1f}% "
+              f"single-path {ev['single_path']:.1f}% ({ev['n']} mazes, {ev['steps']} steps), "
+              f"{entry['latency_ms_per_call']['batch_1']} ms per step at batch 1")
         return 0
 
     if args.cmd == "reflow":

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from genplanner import exported
+from genplanner.guidance import guide_entry, load_planner
 from genplanner.maze import Maze
 from genplanner.metrics import summarize
 from genplanner.verifier import best_of
@@ -43,12 +43,31 @@ PAPER_T4 = {
 SIZES = (8, 16, 32, 48)
 
 
-def load_model(store: Path, name: str):
-    """(TorchScript module, card) or None if the model is not in the store."""
+def load_model(store: Path, name: str, guidance: bool = True):
+    """(model, card) or None if the model is not in the store.  The model is the
+    exported net, autoguided when its card names a guide and ``guidance`` is on
+    (``genplanner.guidance``); the card then keeps its ``guidance`` entry, else
+    the entry is dropped so labels say what ran."""
     path = store / f"{name}.pt"
     if not path.exists():
         return None
-    return exported.load(path), json.loads(path.with_suffix(".json").read_text())
+    module, card = load_planner(path, guidance=guidance)
+    if not guidance:
+        card = {k: v for k, v in card.items() if k != "guidance"}
+    return module, card
+
+
+def guidance_note(card: dict) -> str:
+    """' (autoguided, w = 2: ...)' for a guided planner, else ''."""
+    entry = guide_entry(card)
+    if entry is None:
+        return ""
+    steps = entry.get("guide_steps")
+    return (f" (autoguided, w = {entry['weight']:g}, guide: {steps:,}-step net; 2 network calls per step)"
+            if steps else f" (autoguided, w = {entry['weight']:g}; 2 network calls per step)")
+
+
+_load_model = load_model  # run_eval's own load_model fixes the guidance setting
 
 
 def train_data_note(card: dict) -> str:
@@ -132,12 +151,18 @@ def run_eval(args) -> dict:
     if getattr(args, "figures", False):
         needed |= {32, 48}
     data = {s: ensure_dataset(table1_config(s, args.seed, args.density), args.data_dir)["eval"] for s in needed}
+    guidance = not getattr(args, "no_guidance", False)
+
+    def load_model(store, name):  # every table here samples with the same guidance setting
+        return _load_model(store, name, guidance)
+
     results: dict = {"command": "python -m training eval " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["eval"] else []),
                      "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                      "machine": f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads",
-                     "limit": args.limit, "tables": {}}
+                     "limit": args.limit, "guidance": guidance, "tables": {}}
     md = [f"# Results\n\nCommand: `{results['command']}`  \nDate: {results['date']}  \nMachine: {results['machine']}  \n"
-          f"Eval mazes per row: {'all (Table 1 eval split)' if args.limit is None else f'first {args.limit} of each eval split'}\n"]
+          f"Eval mazes per row: {'all (Table 1 eval split)' if args.limit is None else f'first {args.limit} of each eval split'}  \n"
+          f"Guidance: {'as each card says (genplanner.guidance; guided rows are marked)' if guidance else 'off (--no-guidance): every row is the plain net'}\n"]
 
     if "2" in args.tables:
         md += ["## Table 2 — CNN / DiffPlanner / FlowPlanner (single sample, card default steps; the paper used 50)\n",
@@ -150,7 +175,7 @@ def run_eval(args) -> dict:
                 if loaded:
                     module, card = loaded
                     row = evaluate(kind, module, data[size], card["default_steps"], args.limit)
-                    label = kind + train_data_note(card)
+                    label = kind + train_data_note(card) + guidance_note(card)
                     row["train_mazes"] = card["config"]["data"]["n_train"]
                     row["augment"] = bool(card["config"].get("train", {}).get("augment"))
                     t2[f"{kind}-{size}"] = row
@@ -167,7 +192,7 @@ def run_eval(args) -> dict:
             loaded = load_model(store, "flow-48" + ("" if cond == "all" else f"-{cond}"))
             row = evaluate("flow", loaded[0], data[48], 10, args.limit) if loaded else None
             t3[cond] = row
-            md.append(_row([cond], row, PAPER_T3[cond]))
+            md.append(_row([cond + (guidance_note(loaded[1]) if loaded else "")], row, PAPER_T3[cond]))
             print(md[-1], flush=True)
         results["tables"]["3"] = t3
 
@@ -180,7 +205,8 @@ def run_eval(args) -> dict:
             for steps in (50, 30, 20, 10, 5, 1):
                 row = evaluate(kind, loaded[0], data[48], steps, args.limit) if loaded else None
                 t4[f"{kind}-{steps}"] = row
-                md.append(_row([kind, str(steps)], row, PAPER_T4[kind][steps]))
+                md.append(_row([kind + (guidance_note(loaded[1]) if loaded else ""), str(steps)], row,
+                               PAPER_T4[kind][steps]))
                 print(md[-1], flush=True)
         results["tables"]["4"] = t4
 
@@ -192,15 +218,16 @@ def run_eval(args) -> dict:
             loaded = load_model(store, f"flow-{size}")
             row = evaluate("flow", loaded[0], data[size], 10, args.limit, samples=8) if loaded else None
             tv[str(size)] = row
-            md.append(_row([f"{size}×{size}"], row, None))
+            md.append(_row([f"{size}×{size}" + (guidance_note(loaded[1]) if loaded else "")], row, None))
             print(md[-1], flush=True)
         results["tables"]["verifier"] = tv
 
     if "generalisation" in args.tables:
-        md += ["\n## Generalisation — FlowPlanner 48×48 on unseen maze distributions (10 steps)\n",
+        loaded = load_model(store, "flow-48")
+        md += ["\n## Generalisation — FlowPlanner 48×48 on unseen maze distributions (10 steps)"
+               + (guidance_note(loaded[1]) if loaded else "") + "\n",
                f"| Mazes | {HEAD} |", "|" + "---|" * 9]
         tg = {}
-        loaded = load_model(store, "flow-48")
         n = args.limit or 200
         for dens in (0.1, 0.2, 0.4):
             cfg = DataConfig(size=48, n_train=0, n_eval=n, min_length=20, density=(dens, dens), seed=1000)
@@ -218,6 +245,7 @@ def run_eval(args) -> dict:
         md += ["\n## Figures\n"] + [f"![{p.stem}]({p.name})" for p in render_all(store, data, out)]
 
     tag = "_".join(args.tables) + ("" if sizes == SIZES else "_size" + "-".join(map(str, sizes)))
+    tag += "" if guidance else "_unguided"
     (out / f"tables_{tag}.md").write_text("\n".join(md) + "\n")
     (out / f"tables_{tag}.json").write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {out / f'tables_{tag}.md'}")

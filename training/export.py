@@ -17,6 +17,7 @@ from pathlib import Path
 import torch
 
 from genplanner import diffusion, exported
+from genplanner.guidance import load_planner
 from genplanner.metrics import summarize
 from genplanner.nn.unet import UNet, count_params
 from genplanner.samplers import SAMPLERS
@@ -103,7 +104,8 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
 
 def refresh_latency(store: Path) -> list[str]:
     """Re-measure latency_ms_per_call in every card of the store (same model
-    file, so sha256 and metrics stay); run it on an otherwise idle machine."""
+    file, so sha256 and metrics stay), and the guided planner's where a card
+    names a guide; run it on an otherwise idle machine."""
     lines = []
     for card_path in sorted(Path(store).glob("*.json")):
         card = json.loads(card_path.read_text())
@@ -113,8 +115,16 @@ def refresh_latency(store: Path) -> list[str]:
                                        "batch_64": round(call_latency_ms(module, size, 64), 2),
                                        "threads": torch.get_num_threads(),
                                        "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        if card.get("guidance"):  # the guided planner: both network calls of one step
+            guided, _ = load_planner(card_path.with_suffix(".pt"), card)
+            card["guidance"]["latency_ms_per_call"] = {
+                "batch_1": round(call_latency_ms(guided, size, 1, repeats=9), 2),
+                "batch_64": round(call_latency_ms(guided, size, 64), 2),
+                "threads": torch.get_num_threads(),
+                "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         tmp = card_path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(card, indent=2) + "\n")
         tmp.replace(card_path)
-        lines.append(f"{card['name']}: {card['latency_ms_per_call']}")
+        guided_ms = card.get("guidance", {}).get("latency_ms_per_call")
+        lines.append(f"{card['name']}: {card['latency_ms_per_call']}" + (f", guided {guided_ms}" if guided_ms else ""))
     return lines

@@ -28,7 +28,9 @@ def test_every_kind_and_size_is_committed(registry):
     for kind in ("flow", "diff", "cnn"):
         for size in (8, 16, 32, 48):
             assert f"{kind}-{size}" in registry.models, f"{kind}-{size} missing from model_store/"
-    assert sorted(registry.models) == NAMES  # every .pt has its card
+    guided = [n for n in NAMES if json.loads((STORE / f"{n}.json").read_text()).get("guidance")]
+    # every .pt has its card; a guided planner is also served without its guide
+    assert sorted(registry.models) == sorted(NAMES + [f"{n}-unguided" for n in guided])
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -39,9 +41,28 @@ def test_card_matches_the_model(name, registry):
     assert (m.kind, m.grid_size) == (kind, int(size))
     assert card["conditioning"] == (name.split("-", 2)[2] if name.count("-") == 2 else "all")
     assert (STORE / f"{name}.pt").stat().st_size < 50 * 2**20
-    assert card["parameters"] == sum(p.numel() for p in m.module.parameters())
+    planner = m.module.good if card.get("guidance") else m.module
+    assert card["parameters"] == sum(p.numel() for p in planner.parameters())
     assert card["training"]["steps"] > 0 and card["eval"]["n"] > 0
     assert {"batch_1", "batch_64"} <= set(card["latency_ms_per_call"])
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if json.loads((STORE / f"{n}.json").read_text()).get("guidance")])
+def test_a_committed_guide_is_a_weaker_net_of_the_same_model(name, registry):
+    """A guided planner's guide is in the store (the registry checked its sha256),
+    small, of the same kind, size and conditioning, and less trained."""
+    card = json.loads((STORE / f"{name}.json").read_text())
+    entry = card["guidance"]
+    guide_path = STORE / entry["guide"]
+    guide_card = json.loads(guide_path.with_suffix(".json").read_text())
+    assert guide_path.stat().st_size < 50 * 2**20
+    assert all(guide_card[k] == card[k] for k in ("kind", "grid_size", "conditioning"))
+    # less trained: CPU-hours count the whole lineage (steps restart at a --init)
+    assert guide_card["training"]["cpu_hours"] < card["training"]["cpu_hours"]
+    assert entry["weight"] >= 1 and entry["eval"]["n"] > 0
+    assert guide_card["parameters"] == sum(p.numel() for p in registry.models[name].module.guide.parameters())
+    plain = registry.models[f"{name}-unguided"]
+    assert plain.module is registry.models[name].module.good and not plain.is_default
 
 
 def test_the_committed_flow_8_plans_table1_mazes(registry, tmp_path):

@@ -53,3 +53,26 @@ def test_a_missing_revision_fails_loudly():
                           cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode != 0
     assert "cannot read model_store/flow-8.pt at no-such-rev" in proc.stderr
+
+
+def test_a_guided_card_loads_its_guide_unless_told_not_to(tmp_path):
+    import json
+
+    import torch
+
+    from genplanner import exported
+    from genplanner.guidance import Guided
+    from genplanner.nn.unet import UNet, UNetConfig
+
+    cfg = UNetConfig(base_channels=8, channel_mults=(1, 2), res_blocks=1, attn_levels=(1,))
+    (tmp_path / "guides").mkdir()
+    exported.save(torch.jit.script(UNet(cfg).eval()), tmp_path / "flow-8.pt")
+    exported.save(torch.jit.script(UNet(cfg).eval()), tmp_path / "guides" / "flow-8.pt")
+    card = {"name": "flow-8", "kind": "flow", "grid_size": 8, "guidance": {"guide": "guides/flow-8.pt", "weight": 2.0}}
+    (tmp_path / "flow-8.json").write_text(json.dumps(card))
+    work = tmp_path / "work"
+    work.mkdir()
+    module, got = fb.load(str(tmp_path / "flow-8.pt"), work)
+    assert isinstance(module, Guided) and module.weight == 2.0 and got["guidance"]["weight"] == 2.0
+    plain, got = fb.load(str(tmp_path / "flow-8.pt"), work, guidance=False)
+    assert not isinstance(plain, Guided) and "guidance" not in got
