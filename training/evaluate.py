@@ -242,7 +242,7 @@ def run_eval(args) -> dict:
 
     if getattr(args, "figures", False):
         from .figures import render_all
-        md += ["\n## Figures\n"] + [f"![{p.stem}]({p.name})" for p in render_all(store, data, out)]
+        md += ["\n## Figures\n"] + [f"![{p.stem}]({p.name})" for p in render_all(store, data, out, guidance=guidance)]
 
     tag = "_".join(args.tables) + ("" if sizes == SIZES else "_size" + "-".join(map(str, sizes)))
     tag += "" if guidance else "_unguided"

@@ -35,10 +35,14 @@ def _maze(arrays, i) -> Maze:
     return Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
 
 
-def render_all(store: Path, data: dict, out: Path, n: int = 2) -> list[Path]:
+def render_all(store: Path, data: dict, out: Path, n: int = 2, guidance: bool = True) -> list[Path]:
     """Write fig4_48.png, fig5_32.png (columns: ground truth, CNN, Diff, Flow)
-    and fig6_x0.png (rows Diff, Flow; x̂_0 at 5 points of a 50-step run)."""
-    from .evaluate import load_model
+    and fig6_x0.png (rows Diff, Flow; x̂_0 at 5 points of a 50-step run).
+    ``guidance``: sample guided planners with their guide (as the tables do)."""
+    from .evaluate import load_model as _load
+
+    def load_model(store, name):
+        return _load(store, name, guidance)
     written = []
     for size, fname in ((48, "fig4_48.png"), (32, "fig5_32.png")):
         arrays = data[size]
