@@ -8,7 +8,18 @@ noise estimate for diff),
     out(x_t, t, c) = guide(x_t, t, c) + w * (good(x_t, t, c) - guide(x_t, t, c))
 
 w = 1 is ``good`` alone; w > 1 moves each step further from where the weaker
-net would go.  Both samplers' x̂_0 is affine in the model output for a fixed
+net would go.  An optional interval [lo, hi] of network time (t in [0, 1],
+noise at 1: the flow time, or DDPM (i + 1) / T) limits the guidance to the
+steps whose t lies in it; the other steps call ``good`` alone (Kynkäänniemi et
+al., "Applying Guidance in a Limited Interval Improves Sample and Distribution
+Quality in Diffusion Models", NeurIPS 2024).  An optional ``min_steps`` limits
+it to whole runs of at least that many sampler steps: a shorter run calls
+``good`` alone at every step (measured on ``diff-48``: guided DDIM gains at 50
+steps and loses single-path at 10, where each step jumps a tenth of the way).
+``sample`` asks :meth:`Guided.for_steps` for the model of a run, and the
+service's batcher, whose batches mix runs, asks :meth:`Guided.for_rows`.
+
+Both samplers' x̂_0 is affine in the model output for a fixed
 x_t and t (flow eq. 7: x̂_0 = x_t - t v; DDIM eq. 9), so the same blend holds
 for the data estimates: the plan is pushed away from the errors that the guide
 makes more often than the planner (broken or wandering routes), not only
@@ -32,19 +43,67 @@ import torch
 from . import exported
 
 
-class Guided(torch.nn.Module):
-    """``guide + weight * (good - guide)``, one call of each net per step."""
+FULL = (0.0, 1.0)
 
-    def __init__(self, good: torch.nn.Module, guide: torch.nn.Module, weight: float):
+
+def check_interval(interval) -> tuple[float, float]:
+    """(lo, hi) as floats with 0 <= lo <= hi <= 1, else ValueError."""
+    try:
+        lo, hi = (float(v) for v in interval)
+    except (TypeError, ValueError):
+        raise ValueError(f"guidance interval must be two numbers [lo, hi], got {interval!r}") from None
+    if not 0.0 <= lo <= hi <= 1.0:  # also rejects NaN
+        raise ValueError(f"guidance interval must satisfy 0 <= lo <= hi <= 1, got [{lo}, {hi}]")
+    return lo, hi
+
+
+class Guided(torch.nn.Module):
+    """``guide + weight * (good - guide)`` where t lies in ``interval``, ``good``
+    alone elsewhere; one call of each net per guided step.  t is per sample (the
+    service batches requests at different steps), so a batch may be partly
+    guided: the guide then runs on those samples only.  Runs of fewer than
+    ``min_steps`` steps are not guided (:meth:`for_steps`, :meth:`for_rows`)."""
+
+    def __init__(self, good: torch.nn.Module, guide: torch.nn.Module, weight: float,
+                 interval=FULL, min_steps: int = 1):
         super().__init__()
         if not weight >= 1.0:  # also rejects NaN
             raise ValueError(f"guidance weight must be >= 1, got {weight}")
+        if isinstance(min_steps, bool) or not isinstance(min_steps, int) or min_steps < 1:
+            raise ValueError(f"guidance min_steps must be an integer >= 1, got {min_steps!r}")
         self.good, self.guide, self.weight = good, guide, float(weight)
+        self.lo, self.hi = check_interval(interval)
+        self.min_steps = min_steps
+
+    def for_steps(self, steps: int):
+        """The model for a whole run of ``steps`` sampler steps."""
+        return self if steps >= self.min_steps else self.good
+
+    def for_rows(self, steps: list[int]):
+        """The model for one batch whose row i belongs to a run of steps[i] steps."""
+        guided = [s >= self.min_steps for s in steps]
+        if all(guided):
+            return self
+        if not any(guided):
+            return self.good
+        rows = torch.tensor(guided)
+        return lambda x, t, cond: self._blend(x, t, cond, rows)
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        return self._blend(x, t, cond, None)
+
+    def _blend(self, x, t, cond, rows: torch.Tensor | None) -> torch.Tensor:
         g = self.good(x, t, cond).float()
-        b = self.guide(x, t, cond).float()
-        return torch.lerp(b, g, self.weight)  # b + w (g - b)
+        inside = (t >= self.lo) & (t <= self.hi)
+        if rows is not None:
+            inside = inside & rows
+        if bool(inside.all()):
+            return torch.lerp(self.guide(x, t, cond).float(), g, self.weight)  # b + w (g - b)
+        if not bool(inside.any()):
+            return g
+        idx = inside.reshape(-1).nonzero().reshape(-1)
+        b = self.guide(x[idx], t.reshape(-1)[idx], cond[idx]).float()
+        return g.index_copy(0, idx, torch.lerp(b, g[idx], self.weight))
 
 
 def guide_entry(card: dict) -> dict | None:
@@ -56,6 +115,22 @@ def guide_entry(card: dict) -> dict | None:
     if missing:
         raise RuntimeError(f"model card {card.get('name')!r}: guidance lacks {missing}")
     return entry
+
+
+def guide_min_steps(entry: dict) -> int:
+    """The fewest sampler steps a run needs to be guided (1: every run)."""
+    n = entry.get("min_steps", 1)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise RuntimeError(f"model card guidance: min_steps must be an integer >= 1, got {n!r}")
+    return n
+
+
+def guide_interval(entry: dict) -> tuple[float, float]:
+    """The entry's guided t-interval, [0, 1] (every step) when it names none."""
+    try:
+        return check_interval(entry.get("interval", FULL))
+    except ValueError as e:
+        raise RuntimeError(f"model card guidance: {e}") from None
 
 
 def load_guide(pt_path: Path, card: dict) -> torch.nn.Module | None:
@@ -82,4 +157,5 @@ def load_planner(pt_path: Path, card: dict | None = None, guidance: bool = True)
     guide = load_guide(pt_path, card) if guidance else None
     if guide is None:
         return module, card
-    return Guided(module, guide, float(card["guidance"]["weight"])).eval(), card
+    entry = card["guidance"]
+    return Guided(module, guide, float(entry["weight"]), guide_interval(entry), guide_min_steps(entry)).eval(), card

@@ -94,6 +94,8 @@ def sample(kind: str, model: Model, cond: torch.Tensor, steps: int,
     where trajectory is a list of per-step x̂_0 (B, 1, H, W) or None.
     Path cells are ``x_final > 0``."""
     sampler = SAMPLERS[kind]
+    if hasattr(model, "for_steps"):  # a guided planner may guide only runs of enough steps
+        model = model.for_steps(steps)
     b, _, h, w = cond.shape
     if x is None:
         x = initial_noise(b, h, w, generator).to(cond.device)

@@ -280,8 +280,11 @@ class Batcher:
         cond = torch.cat([r.job.cond for r in rows])
         t = torch.tensor([r.job.sched[r.k] for r in rows])
         t_next = torch.tensor([r.job.sched[r.k + 1] for r in rows])
+        module = model.module
+        if hasattr(module, "for_rows"):  # a guided planner may guide only runs of enough steps
+            module = module.for_rows([r.job.steps for r in rows])
         try:
-            x_next, x0_hat = model.sampler.step(model.module, x, cond, t, t_next)
+            x_next, x0_hat = model.sampler.step(module, x, cond, t, t_next)
         except Exception as exc:  # a model bug: fail these requests, keep serving others
             log.exception("model %s failed on a batch of %d rows", model.name, len(rows))
             with self._cv:

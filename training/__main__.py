@@ -97,6 +97,11 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--limit", type=int, default=None, help="evaluate only the first N eval mazes")
     e.add_argument("--sizes", type=int, nargs="+", default=None, help="grid sizes for Table 2 / verifier (default all)")
     e.add_argument("--figures", action="store_true", help="also render the Fig. 4/5/6 PNGs")
+    e.add_argument("--kinds", nargs="+", default=None, choices=["flow", "diff"],
+                   help="Table 4: only these models (default flow diff)")
+    e.add_argument("--steps", type=int, nargs="+", default=None, choices=[50, 30, 20, 10, 5, 1],
+                   help="Table 4: only these of the paper's step counts 50 30 20 10 5 1 (default all); "
+                        "a part of Table 4 gets its own file, e.g. tables_4_size48_diff_steps50.md")
     e.add_argument("--no-guidance", action="store_true",
                    help="sample every planner without the guide its card names (files get an _unguided suffix)")
     _common(e)
@@ -118,6 +123,10 @@ def main(argv: list[str] | None = None) -> int:
     gd.add_argument("--guide", type=Path, default=None,
                     help="an exported net of the same kind and size (and its card beside it), e.g. an older export")
     gd.add_argument("--weight", type=float, default=2.0, help="guidance weight w >= 1 (default 2; 1 = no guidance)")
+    gd.add_argument("--interval", type=float, nargs=2, default=[0.0, 1.0], metavar=("LO", "HI"),
+                    help="guide only the steps whose network time t (0..1, noise at 1) is in [LO, HI] (default 0 1)")
+    gd.add_argument("--min-steps", type=int, default=1, metavar="N",
+                    help="guide only runs of at least N sampler steps; shorter runs use the planner alone (default 1)")
     gd.add_argument("--source", default="", help="where the guide came from, for the card (e.g. a git revision)")
     gd.add_argument("--remove", action="store_true", help="drop the planner's guide instead")
     gd.add_argument("--store", type=Path, default=Path("model_store"))
@@ -202,11 +211,12 @@ def main(argv: list[str] | None = None) -> int:
             ap.error("guide: --guide PATH is required (or --remove)")
         try:
             entry = attach(args.store, args.name, args.guide, args.weight, args.data_dir,
-                           eval_mazes=args.eval_mazes, source=args.source)
+                           eval_mazes=args.eval_mazes, source=args.source, interval=args.interval,
+                           min_steps=args.min_steps)
         except ValueError as e:
             ap.error(str(e))
         ev = entry["eval"]
-        print(f"{args.name} guided by {entry['guide']} (w = {entry['weight']:g}): validity {ev['validity']:.1f}% "
+        print(f"{args.name} guided by {entry['guide']} (w = {entry['weight']:g}, t in {entry['interval']}, runs of {entry['min_steps']}+ steps): validity {ev['validity']:.1f}% "
               f"single-path {ev['single_path']:.1f}% ({ev['n']} mazes, {ev['steps']} steps), "
               f"{entry['latency_ms_per_call']['batch_1']} ms per step at batch 1")
         return 0
@@ -245,7 +255,10 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.cmd == "eval":
         from .evaluate import run_eval
-        run_eval(args)
+        try:
+            run_eval(args)
+        except ValueError as e:
+            ap.error(str(e))
         return 0
     return 2
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from genplanner.guidance import guide_entry, load_planner
+from genplanner.guidance import FULL, guide_entry, guide_interval, guide_min_steps, load_planner
 from genplanner.maze import Maze
 from genplanner.metrics import summarize
 from genplanner.verifier import best_of
@@ -57,14 +57,21 @@ def load_model(store: Path, name: str, guidance: bool = True):
     return module, card
 
 
-def guidance_note(card: dict) -> str:
-    """' (autoguided, w = 2: ...)' for a guided planner, else ''."""
+def guidance_note(card: dict, steps: int | None = None) -> str:
+    """' (autoguided, w = 2: ...)' for a guided planner sampled with ``steps``
+    steps, else '' (no guide, or a run too short for it: ``min_steps``)."""
     entry = guide_entry(card)
     if entry is None:
         return ""
-    steps = entry.get("guide_steps")
-    return (f" (autoguided, w = {entry['weight']:g}, guide: {steps:,}-step net; 2 network calls per step)"
-            if steps else f" (autoguided, w = {entry['weight']:g}; 2 network calls per step)")
+    min_steps = guide_min_steps(entry)
+    if steps is not None and steps < min_steps:
+        return ""
+    guide_steps = entry.get("guide_steps")
+    lo, hi = guide_interval(entry)
+    where = "per step" if (lo, hi) == FULL else f"per step with t in [{lo:g}, {hi:g}], 1 elsewhere"
+    guide = f", guide: {guide_steps:,}-step net" if guide_steps else ""
+    runs = f"; runs of {min_steps}+ steps only" if min_steps > 1 else ""
+    return f" (autoguided, w = {entry['weight']:g}{guide}; 2 network calls {where}{runs})"
 
 
 _load_model = load_model  # run_eval's own load_model fixes the guidance setting
@@ -141,6 +148,10 @@ def evaluate(kind, module, arrays, steps, limit, samples: int = 1, seed: int = 0
     return row
 
 
+T4_KINDS = ("flow", "diff")
+T4_STEPS = (50, 30, 20, 10, 5, 1)
+
+
 def run_eval(args) -> dict:
     store, out = Path(args.store), Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -152,6 +163,12 @@ def run_eval(args) -> dict:
         needed |= {32, 48}
     data = {s: ensure_dataset(table1_config(s, args.seed, args.density), args.data_dir)["eval"] for s in needed}
     guidance = not getattr(args, "no_guidance", False)
+    t4_kinds = tuple(getattr(args, "kinds", None) or T4_KINDS)
+    t4_steps = tuple(getattr(args, "steps", None) or T4_STEPS)
+    if bad := [k for k in t4_kinds if k not in T4_KINDS]:
+        raise ValueError(f"Table 4 kinds are {T4_KINDS}, got {bad}")
+    if bad := [n for n in t4_steps if n not in T4_STEPS]:
+        raise ValueError(f"Table 4 step counts are the paper's {T4_STEPS}, got {bad}")
 
     def load_model(store, name):  # every table here samples with the same guidance setting
         return _load_model(store, name, guidance)
@@ -175,7 +192,7 @@ def run_eval(args) -> dict:
                 if loaded:
                     module, card = loaded
                     row = evaluate(kind, module, data[size], card["default_steps"], args.limit)
-                    label = kind + train_data_note(card) + guidance_note(card)
+                    label = kind + train_data_note(card) + guidance_note(card, card["default_steps"])
                     row["train_mazes"] = card["config"]["data"]["n_train"]
                     row["augment"] = bool(card["config"].get("train", {}).get("augment"))
                     t2[f"{kind}-{size}"] = row
@@ -192,7 +209,7 @@ def run_eval(args) -> dict:
             loaded = load_model(store, "flow-48" + ("" if cond == "all" else f"-{cond}"))
             row = evaluate("flow", loaded[0], data[48], 10, args.limit) if loaded else None
             t3[cond] = row
-            md.append(_row([cond + (guidance_note(loaded[1]) if loaded else "")], row, PAPER_T3[cond]))
+            md.append(_row([cond + (guidance_note(loaded[1], 10) if loaded else "")], row, PAPER_T3[cond]))
             print(md[-1], flush=True)
         results["tables"]["3"] = t3
 
@@ -200,12 +217,12 @@ def run_eval(args) -> dict:
         md += ["\n## Table 4 — sampling steps at 48×48 (single sample)\n",
                f"| Model | Steps | {HEAD} |", "|" + "---|" * 10]
         t4 = {}
-        for kind in ("flow", "diff"):
+        for kind in t4_kinds:
             loaded = load_model(store, f"{kind}-48")
-            for steps in (50, 30, 20, 10, 5, 1):
+            for steps in t4_steps:
                 row = evaluate(kind, loaded[0], data[48], steps, args.limit) if loaded else None
                 t4[f"{kind}-{steps}"] = row
-                md.append(_row([kind + (guidance_note(loaded[1]) if loaded else ""), str(steps)], row,
+                md.append(_row([kind + (guidance_note(loaded[1], steps) if loaded else ""), str(steps)], row,
                                PAPER_T4[kind][steps]))
                 print(md[-1], flush=True)
         results["tables"]["4"] = t4
@@ -218,14 +235,14 @@ def run_eval(args) -> dict:
             loaded = load_model(store, f"flow-{size}")
             row = evaluate("flow", loaded[0], data[size], 10, args.limit, samples=8) if loaded else None
             tv[str(size)] = row
-            md.append(_row([f"{size}×{size}" + (guidance_note(loaded[1]) if loaded else "")], row, None))
+            md.append(_row([f"{size}×{size}" + (guidance_note(loaded[1], 10) if loaded else "")], row, None))
             print(md[-1], flush=True)
         results["tables"]["verifier"] = tv
 
     if "generalisation" in args.tables:
         loaded = load_model(store, "flow-48")
         md += ["\n## Generalisation — FlowPlanner 48×48 on unseen maze distributions (10 steps)"
-               + (guidance_note(loaded[1]) if loaded else "") + "\n",
+               + (guidance_note(loaded[1], 10) if loaded else "") + "\n",
                f"| Mazes | {HEAD} |", "|" + "---|" * 9]
         tg = {}
         n = args.limit or 200
@@ -245,6 +262,8 @@ def run_eval(args) -> dict:
         md += ["\n## Figures\n"] + [f"![{p.stem}]({p.name})" for p in render_all(store, data, out, guidance=guidance)]
 
     tag = "_".join(args.tables) + ("" if sizes == SIZES else "_size" + "-".join(map(str, sizes)))
+    if "4" in args.tables and (t4_kinds, t4_steps) != (T4_KINDS, T4_STEPS):  # a part of Table 4
+        tag += "_" + "-".join(t4_kinds) + "_steps" + "-".join(map(str, t4_steps))
     tag += "" if guidance else "_unguided"
     (out / f"tables_{tag}.md").write_text("\n".join(md) + "\n")
     (out / f"tables_{tag}.json").write_text(json.dumps(results, indent=2) + "\n")

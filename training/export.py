@@ -35,10 +35,11 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def call_latency_ms(module, size: int, batch: int, repeats: int = 5) -> float:
-    """Median wall time of one network call, ms (this machine, current threads)."""
+def call_latency_ms(module, size: int, batch: int, repeats: int = 5, t: float | None = None) -> float:
+    """Median wall time of one network call, ms (this machine, current threads);
+    at time t for every sample if given (a guided step), else random times."""
     x = torch.randn(batch, 1, size, size)
-    t = torch.rand(batch)
+    t = torch.rand(batch) if t is None else torch.full((batch,), float(t))
     c = torch.zeros(batch, 3, size, size)
     times = []
     with torch.inference_mode():
@@ -117,9 +118,10 @@ def refresh_latency(store: Path) -> list[str]:
                                        "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         if card.get("guidance"):  # the guided planner: both network calls of one step
             guided, _ = load_planner(card_path.with_suffix(".pt"), card)
+            mid = (guided.lo + guided.hi) / 2  # a step inside the guided interval
             card["guidance"]["latency_ms_per_call"] = {
-                "batch_1": round(call_latency_ms(guided, size, 1, repeats=9), 2),
-                "batch_64": round(call_latency_ms(guided, size, 64), 2),
+                "batch_1": round(call_latency_ms(guided, size, 1, repeats=9, t=mid), 2),
+                "batch_64": round(call_latency_ms(guided, size, 64, t=mid), 2),
                 "threads": torch.get_num_threads(),
                 "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         tmp = card_path.with_suffix(".json.tmp")

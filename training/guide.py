@@ -1,11 +1,13 @@
 """``python -m training guide``: give an exported planner an autoguidance guide.
 
-    python -m training guide flow-48 --guide OLD/flow-48.pt --weight 2 [--eval-mazes 200]
+    python -m training guide flow-48 --guide OLD/flow-48.pt --weight 2 [--interval LO HI] [--min-steps N] [--eval-mazes 200]
 
 The guide (an exported net of the same kind, grid size and conditioning,
 usually an earlier, less trained export of the same model) is copied with its
 card to ``model_store/guides/NAME.pt``, and the planner's card gets a
-``guidance`` entry: the guide's path and sha256, the weight, and the guided
+``guidance`` entry: the guide's path and sha256, the weight, the t-interval
+it applies in (``--interval``; every step by default), the fewest steps a run
+needs to be guided (``--min-steps``; every run by default), and the guided
 planner's own measured eval and per-step latency (two network calls).  The
 planner's weights, sha256 and unguided ``eval`` are left as they are.
 ``--remove`` takes the entry (and the copied guide) away again.
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import torch
 
-from genplanner.guidance import load_planner
+from genplanner.guidance import FULL, check_interval, load_planner
 from genplanner.metrics import summarize
 
 from .data import DataConfig, ensure_dataset
@@ -37,7 +39,7 @@ def _write_card(path: Path, card: dict) -> None:
 
 
 def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Path,
-           eval_mazes: int | None = None, source: str = "") -> dict:
+           eval_mazes: int | None = None, source: str = "", interval=FULL, min_steps: int = 1) -> dict:
     """Copy the guide in, write the planner card's ``guidance`` entry; returns it."""
     planner = Path(store) / f"{name}.pt"
     card_path = planner.with_suffix(".json")
@@ -48,7 +50,12 @@ def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Pat
         raise ValueError(f"the guide {guide_src} and its card {guide_src.with_suffix('.json')} must both exist")
     if not weight >= 1.0:
         raise ValueError(f"--weight must be >= 1 (1 is the planner alone), got {weight}")
+    lo, hi = check_interval(interval)
+    if isinstance(min_steps, bool) or not isinstance(min_steps, int) or min_steps < 1:
+        raise ValueError(f"--min-steps must be an integer >= 1, got {min_steps!r}")
     card = json.loads(card_path.read_text())
+    if min_steps > int(card.get("max_steps", min_steps)):
+        raise ValueError(f"--min-steps {min_steps} is above {name}'s max_steps {card['max_steps']}: it would never guide")
     guide_card = json.loads(guide_src.with_suffix(".json").read_text())
     for key in MATCH:
         if guide_card.get(key, "all") != card.get(key, "all"):
@@ -60,21 +67,22 @@ def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Pat
     if guide_src.resolve() != dest.resolve():
         shutil.copyfile(guide_src, dest)
         shutil.copyfile(guide_src.with_suffix(".json"), dest.with_suffix(".json"))
-    entry = {"guide": rel.as_posix(), "weight": float(weight), "guide_sha256": sha256(dest),
+    entry = {"guide": rel.as_posix(), "weight": float(weight), "interval": [lo, hi], "min_steps": min_steps, "guide_sha256": sha256(dest),
              "guide_parameters": guide_card.get("parameters"),
              "guide_steps": guide_card.get("training", {}).get("steps"),
              "guide_source": source or str(guide_src),
-             "network_calls_per_step": 2}
+             "network_calls_per_step": 2}  # in a guided step; steps outside the interval cost 1
     card["guidance"] = entry
     module, _ = load_planner(planner, card)
 
     ev = ensure_dataset(DataConfig.from_dict(card["config"]["data"]), data_dir)["eval"]
-    steps = int(card["default_steps"])
+    steps = max(int(card["default_steps"]), min_steps)  # a run the guide applies to
     metrics = summarize(score(ev, predict(card["kind"], module, ev, n=eval_mazes, steps=steps)))
     size = int(card["grid_size"])
     entry["eval"] = dict(metrics, steps=steps, split="eval", seed=0)
-    entry["latency_ms_per_call"] = {"batch_1": round(call_latency_ms(module, size, 1), 2),
-                                    "batch_64": round(call_latency_ms(module, size, 64), 2),
+    t = (lo + hi) / 2  # a guided step: both network calls
+    entry["latency_ms_per_call"] = {"batch_1": round(call_latency_ms(module, size, 1, t=t), 2),
+                                    "batch_64": round(call_latency_ms(module, size, 64, t=t), 2),
                                     "threads": torch.get_num_threads(),
                                     "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     _write_card(card_path, card)

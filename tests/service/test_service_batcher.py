@@ -233,3 +233,26 @@ def test_a_failing_warm_up_fails_ready_and_stops_the_worker():
         ready.result(timeout=10)
     b._thread.join(timeout=10)
     assert not b._thread.is_alive()
+
+
+def test_a_guide_with_min_steps_guides_only_the_long_runs_of_a_shared_batch():
+    """A guided planner (genplanner.guidance) with min_steps = 5: a 4-step and a
+    6-step request share every batch, and each row ends as it would alone."""
+    from genplanner.guidance import Guided
+    good, bad = tiny_unet("flow", seed=7), tiny_unet("flow", seed=8)
+    gate = Gate(good)  # records the planner's calls
+    guided = Guided(gate, bad, 2.0, min_steps=5)
+    model = loaded("flow", guided)
+    b = make()
+    cond_a, cond_b = cond_of(MAZES[0]), cond_of(MAZES[1])
+    xa, xb = noise(2, seed=3), noise(1, seed=4)
+    job_a = b.submit(model, cond_a, xa, steps=4)
+    job_b = b.submit(model, cond_b, xb, steps=6)
+    gate.open()
+    b.start()
+    res_a, res_b = job_a.future.result(timeout=20), job_b.future.result(timeout=20)
+    b.close()
+    assert [len(t) for t in gate.calls][:4] == [3, 3, 3, 3]  # both requests in one batch
+    assert_same_answer(res_a.outputs, solo("flow", good, cond_a, xa, 4))  # too short: the planner alone
+    assert_same_answer(res_b.outputs, solo("flow", guided, cond_b, xb, 6))
+    assert not np.allclose(solo("flow", guided, cond_b, xb, 6), solo("flow", good, cond_b, xb, 6), atol=1e-3)

@@ -105,3 +105,42 @@ def test_eval_labels_guided_rows_and_no_guidance_writes_its_own_file(store, tmp_
     assert "autoguided" not in md_plain and plain["guidance"] is False
     # the flow row has no guide, so both runs sample it the same way
     assert guided["tables"]["2"]["flow-8"]["validity"] == plain["tables"]["2"]["flow-8"]["validity"]
+
+
+def test_an_interval_is_written_to_the_card_and_followed(store):
+    store, old, data = store
+    rc = main(["guide", "diff-8", "--guide", str(old / "diff-8.pt"), "--weight", "2", "--interval", "0", "0.5",
+               "--store", str(store), "--data-dir", str(data), "--eval-mazes", "4"])
+    assert rc == 0
+    card = json.loads((store / "diff-8.json").read_text())
+    assert card["guidance"]["interval"] == [0.0, 0.5]
+    module, _ = load_model(store, "diff-8")
+    assert isinstance(module, Guided) and (module.lo, module.hi) == (0.0, 0.5)
+    from training.evaluate import guidance_note
+    assert "2 network calls per step with t in [0, 0.5], 1 elsewhere" in guidance_note(card)
+    # a full-range guide says so too, and a reversed interval is refused before anything is written
+    main(["guide", "flow-8", "--guide", str(old / "flow-8.pt"), "--store", str(store), "--data-dir", str(data),
+          "--eval-mazes", "4"])
+    assert json.loads((store / "flow-8.json").read_text())["guidance"]["interval"] == [0.0, 1.0]
+    with pytest.raises(SystemExit):
+        main(["guide", "diff-8", "--guide", str(old / "diff-8.pt"), "--interval", "0.9", "0.1",
+              "--store", str(store), "--data-dir", str(data), "--eval-mazes", "4"])
+    assert json.loads((store / "diff-8.json").read_text())["guidance"]["interval"] == [0.0, 0.5]
+
+
+def test_min_steps_is_written_measured_at_and_labelled(store):
+    store, old, data = store
+    main(["guide", "diff-8", "--guide", str(old / "diff-8.pt"), "--min-steps", "20", "--store", str(store),
+          "--data-dir", str(data), "--eval-mazes", "4"])
+    card = json.loads((store / "diff-8.json").read_text())
+    entry = card["guidance"]
+    assert entry["min_steps"] == 20 and entry["eval"]["steps"] == 20  # measured on a run it guides
+    module, _ = load_model(store, "diff-8")
+    assert module.min_steps == 20 and module.for_steps(10) is module.good
+    from training.evaluate import guidance_note
+    assert guidance_note(card, 10) == ""  # a 10-step row is the plain net, and is not marked
+    assert "runs of 20+ steps only" in guidance_note(card, 50)
+    with pytest.raises(ValueError, match="max_steps"):
+        attach(store, "diff-8", old / "diff-8.pt", 2.0, data, eval_mazes=4, min_steps=card["max_steps"] + 1)
+    with pytest.raises(ValueError, match="min-steps"):
+        attach(store, "diff-8", old / "diff-8.pt", 2.0, data, eval_mazes=4, min_steps=0)
