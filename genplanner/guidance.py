@@ -57,6 +57,13 @@ def check_interval(interval) -> tuple[float, float]:
     return lo, hi
 
 
+def check_min_steps(n) -> int:
+    """n if it is an integer >= 1, else ValueError."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"guidance min_steps must be an integer >= 1, got {n!r}")
+    return n
+
+
 class Guided(torch.nn.Module):
     """``guide + weight * (good - guide)`` where t lies in ``interval``, ``good``
     alone elsewhere; one call of each net per guided step.  t is per sample (the
@@ -69,11 +76,9 @@ class Guided(torch.nn.Module):
         super().__init__()
         if not weight >= 1.0:  # also rejects NaN
             raise ValueError(f"guidance weight must be >= 1, got {weight}")
-        if isinstance(min_steps, bool) or not isinstance(min_steps, int) or min_steps < 1:
-            raise ValueError(f"guidance min_steps must be an integer >= 1, got {min_steps!r}")
         self.good, self.guide, self.weight = good, guide, float(weight)
         self.lo, self.hi = check_interval(interval)
-        self.min_steps = min_steps
+        self.min_steps = check_min_steps(min_steps)
 
     def for_steps(self, steps: int):
         """The model for a whole run of ``steps`` sampler steps."""
@@ -119,10 +124,10 @@ def guide_entry(card: dict) -> dict | None:
 
 def guide_min_steps(entry: dict) -> int:
     """The fewest sampler steps a run needs to be guided (1: every run)."""
-    n = entry.get("min_steps", 1)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise RuntimeError(f"model card guidance: min_steps must be an integer >= 1, got {n!r}")
-    return n
+    try:
+        return check_min_steps(entry.get("min_steps", 1))
+    except ValueError as e:
+        raise RuntimeError(f"model card guidance: {e}") from None
 
 
 def guide_interval(entry: dict) -> tuple[float, float]:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import torch
 
-from genplanner.guidance import FULL, check_interval, load_planner
+from genplanner.guidance import FULL, check_interval, check_min_steps, load_planner
 from genplanner.metrics import summarize
 
 from .data import DataConfig, ensure_dataset
@@ -51,8 +51,10 @@ def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Pat
     if not weight >= 1.0:
         raise ValueError(f"--weight must be >= 1 (1 is the planner alone), got {weight}")
     lo, hi = check_interval(interval)
-    if isinstance(min_steps, bool) or not isinstance(min_steps, int) or min_steps < 1:
-        raise ValueError(f"--min-steps must be an integer >= 1, got {min_steps!r}")
+    try:
+        check_min_steps(min_steps)
+    except ValueError as e:
+        raise ValueError(f"--min-steps: {e}") from None
     card = json.loads(card_path.read_text())
     if min_steps > int(card.get("max_steps", min_steps)):
         raise ValueError(f"--min-steps {min_steps} is above {name}'s max_steps {card['max_steps']}: it would never guide")
