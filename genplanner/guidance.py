@@ -138,6 +138,11 @@ def guide_interval(entry: dict) -> tuple[float, float]:
         raise RuntimeError(f"model card guidance: {e}") from None
 
 
+def guided(module: torch.nn.Module, guide: torch.nn.Module, entry: dict) -> Guided:
+    """The planner ``module`` steered by ``guide`` as a card's guidance entry says."""
+    return Guided(module, guide, float(entry["weight"]), guide_interval(entry), guide_min_steps(entry)).eval()
+
+
 def load_guide(pt_path: Path, card: dict) -> torch.nn.Module | None:
     """The guide net a card names (path relative to the planner's folder), checked
     against its sha256; None for an unguided card."""
@@ -162,5 +167,4 @@ def load_planner(pt_path: Path, card: dict | None = None, guidance: bool = True)
     guide = load_guide(pt_path, card) if guidance else None
     if guide is None:
         return module, card
-    entry = card["guidance"]
-    return Guided(module, guide, float(entry["weight"]), guide_interval(entry), guide_min_steps(entry)).eval(), card
+    return guided(module, guide, card["guidance"]), card

@@ -28,7 +28,7 @@ if str(ROOT) not in sys.path:  # runs from a checkout without `pip install -e .`
     sys.path.insert(0, str(ROOT))
 
 from genplanner import exported  # noqa: E402
-from genplanner.guidance import Guided, guide_entry, guide_interval, guide_min_steps  # noqa: E402
+from genplanner.guidance import guide_entry, guide_min_steps, guided  # noqa: E402
 from genplanner.metrics import summarize  # noqa: E402
 from training.data import generate_split, table1_config  # noqa: E402
 from training.predict import predict, score  # noqa: E402
@@ -83,8 +83,7 @@ def load(spec: str, tmp: Path, guidance: bool = True):
         guide_spec = f"{rev}:{(Path(rel).parent / entry['guide']).as_posix()}"
     else:
         guide_spec = str(Path(spec).parent / entry["guide"])
-    guide = exported.load(_read(guide_spec, tmp, ".pt"))
-    return Guided(module, guide, float(entry["weight"]), guide_interval(entry), guide_min_steps(entry)), card
+    return guided(module, exported.load(_read(guide_spec, tmp, ".pt")), entry), card
 
 
 def main() -> None:
@@ -120,12 +119,12 @@ def main() -> None:
         rows = failure_table(lengths, valid, edges)
         missed = [missed_cells(arrays, out, i) for i in np.flatnonzero(~valid)]
         row = summarize(res)
-        guided = ""
+        label = ""
         if card.get("guidance"):
             entry = card["guidance"]
-            guided = (f" (guided, w = {entry['weight']:g})" if args.steps >= guide_min_steps(entry)
+            label = (f" (guided, w = {entry['weight']:g})" if args.steps >= guide_min_steps(entry)
                       else f" (not guided: its guide starts at {guide_min_steps(entry)} steps)")
-        print(f"{spec}{guided}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
+        print(f"{spec}{label}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
               f"LR {row['length_ratio'] or float('nan'):.3f} BR {row['branch_rate']:.2f} %, "
               f"{int((~valid).sum())} invalid")
         print("  invalid by length: " + ", ".join(
