@@ -155,14 +155,14 @@ def raw_floor(store: Path, name: str, card: dict, steps: int, batches: list[int]
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
-    from genplanner import exported
+    from genplanner import exported, selfcond
     from genplanner.samplers import SAMPLERS
 
     torch.set_num_threads(threads)
     module = exported.load(store / f"{name}.pt")
     sampler = SAMPLERS[card["kind"]]
     n = int(card["grid_size"])
-    conds = torch.stack([torch.from_numpy(m.padded(n, n).condition()) for m in mazes])
+    conds = selfcond.input_for(module, torch.stack([torch.from_numpy(m.padded(n, n).condition()) for m in mazes]))
     sched = sampler.schedule(steps)
     out = {"grid_size": n, "params": card.get("parameters"), "threads": threads, "step_ms": {}}
     with torch.inference_mode():

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import torch
 
-from . import exported
+from . import exported, selfcond
 
 
 FULL = (0.0, 1.0)
@@ -79,6 +79,9 @@ class Guided(torch.nn.Module):
         self.good, self.guide, self.weight = good, guide, float(weight)
         self.lo, self.hi = check_interval(interval)
         self.min_steps = check_min_steps(min_steps)
+        # a self-conditioned planner may have a guide without the x̂_0 input
+        self.self_cond = selfcond.wants(good)
+        self._strip = self.self_cond and not selfcond.wants(guide)
 
     def for_steps(self, steps: int):
         """The model for a whole run of ``steps`` sampler steps."""
@@ -99,6 +102,8 @@ class Guided(torch.nn.Module):
 
     def _blend(self, x, t, cond, rows: torch.Tensor | None) -> torch.Tensor:
         g = self.good(x, t, cond).float()
+        if self._strip:
+            cond = selfcond.strip(cond)
         inside = (t >= self.lo) & (t <= self.hi)
         if rows is not None:
             inside = inside & rows

@@ -12,7 +12,10 @@ steps of different requests (the service's step-level batching relies on it).
 - one_shot (CNN baseline): a single call, the output is the path logits.
 
 ``model`` is any callable ``model(x_t, t, cond) -> (B, 1, H, W)``: an eager
-:class:`~genplanner.nn.unet.UNet` or the exported TorchScript module.
+:class:`~genplanner.nn.unet.UNet` or the exported TorchScript module.  A
+self-conditioned model (``genplanner.selfcond``) is handed the previous step's
+x̂_0 as a fourth channel of ``cond`` by whoever runs the steps (:func:`sample`,
+the service's batcher); the step functions themselves do not change.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ from typing import Callable
 
 import torch
 
-from . import diffusion, flow
+from . import diffusion, flow, selfcond
 
 Model = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
@@ -101,10 +104,12 @@ def sample(kind: str, model: Model, cond: torch.Tensor, steps: int,
         x = initial_noise(b, h, w, generator).to(cond.device)
     sched = sampler.schedule(steps).to(cond.device)
     traj = [] if return_trajectory else None
+    x0_hat = None
     for k in range(len(sched) - 1):
         t = sched[k].expand(b)
         t_next = sched[k + 1].expand(b)
-        x, x0_hat = sampler.step(model, x, cond, t, t_next)
+        step_cond = selfcond.input_for(model, cond, x0_hat)
+        x, x0_hat = sampler.step(model, x, step_cond, t, t_next)
         if traj is not None:
             traj.append(x0_hat)
     return x, traj

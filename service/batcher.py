@@ -17,6 +17,8 @@ batching does for LLM decoding and Triton for iterative sequences.
   wait, newcomers simply join at the next step.
 - Before every step, rows of requests that are cancelled (client gone) or past
   their deadline are dropped.
+- A self-conditioned model's rows (``genplanner.selfcond``) each carry their
+  last x̂_0, which joins the condition of their next step.
 - Models are served round-robin; the worker is one thread running under
   ``torch.inference_mode()`` (thread-local, so it is entered there).
 - Every torch op with OpenMP work runs on that one thread, the warm-up
@@ -42,6 +44,8 @@ from typing import Callable
 
 import numpy as np
 import torch
+
+from genplanner import selfcond
 
 log = logging.getLogger("genplanner.service")
 
@@ -99,6 +103,7 @@ class Row:
     index: int
     x: torch.Tensor  # (1, H, W) current sampler state
     k: int = 0  # steps done
+    x0: torch.Tensor | None = None  # (1, H, W) x̂_0 of the last step, for a self-conditioned model
 
 
 def _resolve(job: Job, result=None, exc: BaseException | None = None) -> None:
@@ -281,6 +286,10 @@ class Batcher:
         t = torch.tensor([r.job.sched[r.k] for r in rows])
         t_next = torch.tensor([r.job.sched[r.k + 1] for r in rows])
         module = model.module
+        self_cond = selfcond.wants(module)
+        if self_cond:  # each row's own previous x̂_0, zeros before its first step
+            cond = selfcond.condition(cond, torch.stack(
+                [r.x0 if r.x0 is not None else torch.zeros_like(r.x) for r in rows]))
         if hasattr(module, "for_rows"):  # a guided planner may guide only runs of enough steps
             module = module.for_rows([r.job.steps for r in rows])
         try:
@@ -299,10 +308,13 @@ class Batcher:
             self.on_step(model.name, len(rows), time.monotonic() - t0)
         xs = x_next.unbind(0)  # (1, H, W) views, one op
         x0s = x0_hat[:, 0].unbind(0) if any(r.job.trajectory for r in rows) else None
+        prevs = x0_hat.unbind(0) if self_cond else None
         with self._cv:
             done = set()
             for i, r in enumerate(rows):
                 r.x, r.k = xs[i], r.k + 1
+                if prevs is not None:
+                    r.x0 = prevs[i]
                 if x0s is not None and r.job.trajectory:
                     r.job.trajs[r.index].append(x0s[i])
                 if r.k == r.job.steps:

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import torch
 
+from genplanner import selfcond
 from genplanner.guidance import Guided, load_planner
 from genplanner.samplers import SAMPLERS, initial_noise
 
@@ -88,7 +89,7 @@ def warm_up(model: LoadedModel, calls: int = 2) -> None:
     sched = model.sampler.schedule(model.sampler.default_steps)
     with torch.inference_mode():
         x = initial_noise(1, n, n, torch.Generator().manual_seed(0))
-        cond = torch.zeros(1, 3, n, n)
+        cond = selfcond.input_for(model.module, torch.zeros(1, 3, n, n))
         for _ in range(calls):
             model.sampler.step(model.module, x, cond, sched[:1], sched[1:2])
 

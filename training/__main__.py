@@ -61,6 +61,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
                    help="condition channels shown to the net (Table 3 ablation)")
+    t.add_argument("--self-cond", action="store_true", default=None,
+                   help="flow only: the net also sees its previous x̂_0 (genplanner.selfcond); with --init "
+                        "from a net without it, the new input starts at zero weight")
     t.add_argument("--base-channels", type=int, default=None)
     t.add_argument("--res-blocks", type=int, default=None,
                    help="res blocks per level (default 1; --resume keeps the saved run's; above the --init parent's grows it)")
@@ -155,7 +158,9 @@ def main(argv: list[str] | None = None) -> int:
         name = args.name or f"{args.model}-{args.size}" + ("" if args.conditioning == "all" else f"-{args.conditioning}")
         attn = tuple(sorted(set(args.attn_levels))) if args.attn_levels is not None else None
         overrides = {k: v for k, v in (("base_channels", args.base_channels), ("res_blocks", args.res_blocks),
-                                       ("attn_levels", attn)) if v is not None}
+                                       ("attn_levels", attn), ("self_cond", args.self_cond)) if v is not None}
+        if args.self_cond and args.model != "flow":
+            ap.error("--self-cond is for the flow model only")
         if args.resume:  # continue the saved net's shape unless told otherwise
             overrides = {**resumed_model_shape(args.runs / name / "last.pt", args.store / f"{name}.pt"), **overrides}
         try:

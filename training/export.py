@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from genplanner import diffusion, exported
+from genplanner import diffusion, exported, selfcond
 from genplanner.guidance import load_planner
 from genplanner.metrics import summarize
 from genplanner.nn.unet import UNet, count_params
@@ -40,7 +40,7 @@ def call_latency_ms(module, size: int, batch: int, repeats: int = 5, t: float | 
     at time t for every sample if given (a guided step), else random times."""
     x = torch.randn(batch, 1, size, size)
     t = torch.rand(batch) if t is None else torch.full((batch,), float(t))
-    c = torch.zeros(batch, 3, size, size)
+    c = selfcond.input_for(module, torch.zeros(batch, 3, size, size))
     times = []
     with torch.inference_mode():
         module(x, t, c)

@@ -8,13 +8,18 @@
         (BCE rather than MSE: the output is then a calibrated logit whose sign
         is exactly the paper's "> 0" threshold)
 x0: (B, 1, H, W) in {-1, 1}; cond: (B, 3, H, W).
+
+A self-conditioned flow net (``genplanner.selfcond``) is trained on both of
+its inputs: half the rows (drawn per row) get x̂_0 = x_t - t v from a first
+pass without gradient at the same x_t and t; the rest get zeros, as the first
+sampling step does.
 """
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
 
-from genplanner import diffusion, flow
+from genplanner import diffusion, flow, selfcond
 
 KINDS = ("flow", "diff", "cnn")
 DIFF_WEIGHTINGS = ("uniform", "snr-trunc")
@@ -47,16 +52,30 @@ def _snr_trunc(i: torch.Tensor) -> torch.Tensor:
 _SNR_TRUNC_MEAN = float(_snr_trunc(torch.arange(diffusion.T)).mean())
 
 
+def _self_conditioned(model, x_t, t, cond, generator) -> torch.Tensor:
+    """cond with the x̂_0 channel: the net's own estimate (no gradient) on a
+    random half of the rows, zeros on the others."""
+    prev = torch.zeros_like(x_t)
+    rows = (torch.rand(x_t.shape[0], generator=generator) < 0.5).nonzero().reshape(-1).to(x_t.device)
+    if len(rows):
+        with torch.no_grad():
+            first = selfcond.condition(cond[rows], None)
+            v = model(x_t[rows], t[rows], first).float()
+            prev = prev.index_copy(0, rows, flow.x0_estimate(x_t[rows], v, t[rows]).to(prev.dtype))
+    return selfcond.condition(cond, prev)
+
+
 def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: torch.Generator,
             diff_weighting: str = "uniform", x1: torch.Tensor | None = None,
-            t1_fraction: float = 0.0) -> torch.Tensor:
-    """x1: flow only, the noise coupled to each x0 (reflow pairs,
+            t1_fraction: float = 0.0, self_cond: bool = False) -> torch.Tensor:
+    """self_cond: flow only, the net takes x̂_0 as a fourth condition channel
+    (the module docstring); x1: flow only, the noise coupled to each x0 (reflow pairs,
     :mod:`training.reflow`) instead of a fresh independent draw; t1_fraction:
     the share of rows trained at t = 1 exactly (the one-step sampler's only
     call) rather than at t ~ U[0, 1]."""
     b = x0.shape[0]
-    if kind != "flow" and (x1 is not None or t1_fraction):
-        raise ValueError("coupled noise and t1_fraction are for the flow objective only")
+    if kind != "flow" and (x1 is not None or t1_fraction or self_cond):
+        raise ValueError("coupled noise, t1_fraction and self_cond are for the flow objective only")
     if kind == "flow":
         if x1 is None:
             x1 = torch.randn(x0.shape, generator=generator).to(x0)
@@ -64,7 +83,10 @@ def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: t
         if t1_fraction:
             t = torch.where(torch.rand(b, generator=generator) < t1_fraction, torch.ones(b), t)
         t = t.to(x0.device)
-        pred = model(flow.interpolate(x0, x1, t), t, cond)
+        x_t = flow.interpolate(x0, x1, t)
+        if self_cond:
+            cond = _self_conditioned(model, x_t, t, cond, generator)
+        pred = model(x_t, t, cond)
         return F.mse_loss(pred.float(), flow.velocity_target(x0, x1))
     if kind == "diff":
         eps = torch.randn(x0.shape, generator=generator).to(x0)

@@ -28,7 +28,7 @@ from torch.nn.parallel import DistributedDataParallel as DDP
 
 from genplanner import exported
 from genplanner.metrics import summarize
-from genplanner.nn.grow import load_grown
+from genplanner.nn.grow import SELF_COND_STEM, load_grown
 from genplanner.nn.unet import UNet, UNetConfig, check_size
 
 from .augment import canonical_paths, dihedral
@@ -187,7 +187,7 @@ def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
     return {k: v for k, v in weights.items() if k != "cond_keep"}, card
 
 
-SHAPE_FIELDS = ("base_channels", "res_blocks", "attn_levels")  # the model fields the train CLI can override
+SHAPE_FIELDS = ("base_channels", "res_blocks", "attn_levels", "self_cond")  # the model fields the train CLI can override
 
 
 def resumed_model_shape(ckpt: Path, store_file: Path | None = None) -> dict:
@@ -297,8 +297,12 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
             parent_hist = sd.get("history", [])
         grown = load_grown(model, weights)  # the same net, or a deeper one (new blocks = identity)
         ema.load_state_dict(model.state_dict())
+        gained_self_cond = SELF_COND_STEM in grown
+        grown = [p for p in grown if p != SELF_COND_STEM]
         if rank == 0 and grown:
             print(f"grew {len(grown)} new blocks (identity at first): {', '.join(grown)}")
+        if rank == 0 and gained_self_cond:
+            print("gained the x̂_0 input of self-conditioning (zero weight at first)")
         st.train_seconds = prior  # curriculum: the compute of the parent counts too
         # a parent of the same kind and size (e.g. a shallower net grown deeper) is
         # the same learning curve, continued: keep its rows; other parents (a
@@ -308,6 +312,8 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
                                                                        "cpu_seconds": round(st.cpu_seconds, 1)}]
         if grown:
             st.history[-1]["grown_blocks"] = len(grown)
+        if gained_self_cond:
+            st.history[-1]["gained_self_cond"] = True
     st.warmup_from = warmup_from
     start_step = st.step
     # broadcast_buffers=False: the only buffer is UNet.cond_keep, a constant, and
@@ -343,7 +349,8 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         for group in opt.param_groups:
             group["lr"] = lr
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-            loss = loss_fn(tc.kind, net, x0, cond, g, tc.diff_weighting, x1=x1, t1_fraction=tc.t1_fraction)
+            loss = loss_fn(tc.kind, net, x0, cond, g, tc.diff_weighting, x1=x1, t1_fraction=tc.t1_fraction,
+                           self_cond=run.model.self_cond)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip:

@@ -3,7 +3,8 @@
 ``forward(x_t, t, cond) -> Tensor``
   x_t:  (B, 1, H, W) noisy path map (ignored when ``cfg.use_x`` is False)
   t:    (B,) float time in [0, 1] (ignored when ``cfg.time_embedding`` is False)
-  cond: (B, 3, H, W) walls, start, goal masks
+  cond: (B, 3, H, W) walls, start, goal masks; with ``cfg.self_cond`` a fourth
+        channel, the sampler's previous x̂_0 (``genplanner.selfcond``)
   returns (B, 1, H, W)
 
 The same class is the CNN baseline (``use_x=False, time_embedding=False``):
@@ -36,8 +37,12 @@ class UNetConfig:
     # which condition channels the net is shown (paper Table 3 ablation):
     # "all", "walls", "start_goal" or "none"; hidden channels are zeroed.
     conditioning: str = "all"
+    # one more input channel: the previous step's x̂_0 (genplanner.selfcond)
+    self_cond: bool = False
 
     def __post_init__(self) -> None:
+        if self.self_cond and not self.use_x:
+            raise ValueError("self_cond needs an iterative net (use_x): a one-shot CNN has no previous estimate")
         levels = len(self.channel_mults)
         bad = [a for a in self.attn_levels if not 0 <= a < levels]
         if bad:
@@ -166,10 +171,13 @@ class UNet(nn.Module):
                              persistent=False)
         self.use_x = cfg.use_x
         self.use_t = cfg.time_embedding
+        self.self_cond = cfg.self_cond
+        self.n_cond = cfg.cond_channels
         ch = [cfg.base_channels * m for m in cfg.channel_mults]
         t_dim = cfg.base_channels * 4 if cfg.time_embedding else 0
         self.temb = TimeEmbedding(cfg.base_channels) if cfg.time_embedding else nn.Identity()
-        self.stem = nn.Conv2d(cfg.cond_channels + (1 if cfg.use_x else 0), ch[0], 3, padding=1)
+        self.stem = nn.Conv2d(cfg.cond_channels + (1 if cfg.use_x else 0) + (1 if cfg.self_cond else 0),
+                              ch[0], 3, padding=1)
         n = cfg.res_blocks
         self.down = nn.ModuleList()
         self.pool = nn.ModuleList()
@@ -196,7 +204,13 @@ class UNet(nn.Module):
         nn.init.zeros_(self.head.bias)
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        cond = cond * self.cond_keep.to(cond.dtype)
+        want = self.n_cond + (1 if self.self_cond else 0)
+        if cond.dim() != 4 or cond.shape[1] != want:
+            raise RuntimeError(f"cond must have {want} channels (B, {want}, H, W), got shape {cond.shape}")
+        prev = cond[:, self.n_cond:]  # the previous x̂_0 (self_cond), else empty
+        cond = cond[:, :self.n_cond] * self.cond_keep.to(cond.dtype)
+        if self.self_cond:
+            cond = torch.cat([cond, prev], dim=1)
         h_in = torch.cat([x_t, cond], dim=1) if self.use_x else cond
         if self.use_t:
             temb = self.temb(t)

@@ -12,6 +12,7 @@ import httpx
 import torch
 from torch import nn
 
+from genplanner import selfcond
 from genplanner.nn.unet import UNet, UNetConfig
 from genplanner.samplers import SAMPLERS
 from service import Settings, create_app
@@ -20,11 +21,14 @@ MAZE = ["S..#", ".#..", "..#G"]  # 3x4, padded to 8x8
 TINY = dict(base_channels=8, channel_mults=(1, 2), res_blocks=1, attn_levels=(1,))
 
 
-def tiny_unet(kind: str, seed: int, conditioning: str = "all") -> UNet:
+def tiny_unet(kind: str, seed: int, conditioning: str = "all", self_cond: bool = False) -> UNet:
     torch.manual_seed(seed)
     cnn = kind == "cnn"
-    net = UNet(UNetConfig(**TINY, time_embedding=not cnn, use_x=not cnn, conditioning=conditioning))
+    net = UNet(UNetConfig(**TINY, time_embedding=not cnn, use_x=not cnn, conditioning=conditioning,
+                          self_cond=self_cond))
     nn.init.normal_(net.head.weight, std=0.3)  # the head starts at zero; make outputs non-trivial
+    if self_cond:  # the x̂_0 input matters from the start
+        nn.init.normal_(net.stem.weight[:, -1:], std=1.0)
     return net.eval()
 
 
@@ -77,6 +81,7 @@ class Gate:
 
     def __init__(self, fn):
         self.fn = fn
+        self.self_cond = selfcond.wants(fn)  # a gated self-conditioned net is fed as the net is
         self.cv = threading.Condition()
         self.permits = 0
         self.is_open = False

@@ -52,9 +52,11 @@ def make(gate=None, **kw) -> Batcher:
     return b
 
 
-@pytest.mark.parametrize("kind", ["flow", "diff"])
-def test_rows_at_different_steps_give_the_solo_answer(kind):
-    net = tiny_unet(kind, seed=5)
+@pytest.mark.parametrize("kind,self_cond", [("flow", False), ("diff", False), ("flow", True)])
+def test_rows_at_different_steps_give_the_solo_answer(kind, self_cond):
+    """Also for a self-conditioned net: each row is fed its own last x̂_0 (zeros
+    at its first step) though rows at other steps share its calls."""
+    net = tiny_unet(kind, seed=5, self_cond=self_cond)
     gate = Gate(net)
     model = loaded(kind, gate)
     b = make()

@@ -9,7 +9,7 @@ from dataclasses import asdict, replace
 import pytest
 import torch
 
-from genplanner import exported
+from genplanner import exported, selfcond
 from genplanner.nn.unet import UNet
 from genplanner.samplers import SAMPLERS
 from tiny_run import tiny_run
@@ -158,7 +158,8 @@ def test_resume_keeps_the_shape_of_a_grown_run(tmp_path, data_dir):
     train(deep, tmp_path / "run", data_dir, progress=False)
     out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
     assert resumed_model_shape(tmp_path / "run" / "last.pt")["res_blocks"] == 2
-    assert resumed_model_shape(tmp_path / "none.pt", out) == {"base_channels": 8, "res_blocks": 2, "attn_levels": (1,)}
+    assert resumed_model_shape(tmp_path / "none.pt", out) == {"base_channels": 8, "res_blocks": 2, "attn_levels": (1,),
+                                                          "self_cond": False}
     assert resumed_model_shape(tmp_path / "none.pt", tmp_path / "store" / "missing.pt") == {}
 
 
@@ -180,3 +181,29 @@ def test_cli_refuses_attention_outside_the_net(tmp_path, capsys):
               "--data-dir", str(tmp_path), "--runs", str(tmp_path / "runs")])
     assert e.value.code == 2
     assert "outside the U-Net's levels 0..3" in capsys.readouterr().err
+
+
+def test_init_gains_self_conditioning_and_exports_it(tmp_path, data_dir):
+    """--init --self-cond from a plain export: the x̂_0 input starts at zero
+    weight (lr 0: the parent's function), the run's history says so, and the
+    export is a self-conditioned net whose card the sampler scores."""
+    run = tiny_run("flow", steps=20, warmup=0, lr=3e-3)
+    train(run, tmp_path / "run", data_dir, progress=False)
+    out = export(tmp_path / "run" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
+    parent = exported.load(out)
+    sc = replace(run, model=replace(run.model, self_cond=True), train=replace(run.train, steps=1, lr=0.0))
+    st = train(sc, tmp_path / "sc", data_dir, init=out, progress=False)
+    init_row = [h for h in st.history if "init_from" in h][-1]
+    assert init_row.get("gained_self_cond") is True and "grown_blocks" not in init_row
+    g = torch.Generator().manual_seed(0)
+    x, t = torch.randn(4, 1, 8, 8, generator=g), torch.rand(4, generator=g)
+    cond = (torch.rand(4, 3, 8, 8, generator=g) < 0.3).float()
+    with torch.no_grad():
+        want = parent(x, t, cond)
+        got = st.ema.eval()(x, t, selfcond.condition(cond, torch.randn(4, 1, 8, 8, generator=g)))
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
+    sc_out = export(tmp_path / "sc" / "last.pt", tmp_path / "store", data_dir, name="flow-8-sc", eval_mazes=4)
+    card = json.loads(sc_out.with_suffix(".json").read_text())
+    assert card["config"]["model"]["self_cond"] is True and card["eval"]["n"] == 4
+    assert selfcond.wants(exported.load(sc_out))
+    assert resumed_model_shape(tmp_path / "sc" / "last.pt")["self_cond"] is True
