@@ -79,7 +79,10 @@ class Guided(torch.nn.Module):
         self.good, self.guide, self.weight = good, guide, float(weight)
         self.lo, self.hi = check_interval(interval)
         self.min_steps = check_min_steps(min_steps)
-        # a self-conditioned planner may have a guide without the x̂_0 input
+        # a self-conditioned planner may have a guide without the x̂_0 input;
+        # the other way round the guide would lack its input
+        if selfcond.wants(guide) and not selfcond.wants(good):
+            raise ValueError("a self-conditioned guide needs a self-conditioned planner (it takes x̂_0 as input)")
         self.self_cond = selfcond.wants(good)
         self._strip = self.self_cond and not selfcond.wants(guide)
 

@@ -287,12 +287,12 @@ class Batcher:
         t_next = torch.tensor([r.job.sched[r.k + 1] for r in rows])
         module = model.module
         self_cond = selfcond.wants(module)
-        if self_cond:  # each row's own previous x̂_0, zeros before its first step
-            cond = selfcond.condition(cond, torch.stack(
-                [r.x0 if r.x0 is not None else torch.zeros_like(r.x) for r in rows]))
-        if hasattr(module, "for_rows"):  # a guided planner may guide only runs of enough steps
-            module = module.for_rows([r.job.steps for r in rows])
         try:
+            if self_cond:  # each row's own previous x̂_0, zeros before its first step
+                cond = selfcond.condition(cond, torch.stack(
+                    [r.x0 if r.x0 is not None else torch.zeros_like(r.x) for r in rows]))
+            if hasattr(module, "for_rows"):  # a guided planner may guide only runs of enough steps
+                module = module.for_rows([r.job.steps for r in rows])
             x_next, x0_hat = model.sampler.step(module, x, cond, t, t_next)
         except Exception as exc:  # a model bug: fail these requests, keep serving others
             log.exception("model %s failed on a batch of %d rows", model.name, len(rows))

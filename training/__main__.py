@@ -155,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.cmd == "train":
         from .train import RunConfig, TrainConfig, model_config_for, resumed_model_shape, train
-        name = args.name or f"{args.model}-{args.size}" + ("" if args.conditioning == "all" else f"-{args.conditioning}")
+        name = args.name or (f"{args.model}-{args.size}" + ("-sc" if args.self_cond else "")
+                             + ("" if args.conditioning == "all" else f"-{args.conditioning}"))
         attn = tuple(sorted(set(args.attn_levels))) if args.attn_levels is not None else None
         overrides = {k: v for k, v in (("base_channels", args.base_channels), ("res_blocks", args.res_blocks),
                                        ("attn_levels", attn), ("self_cond", args.self_cond)) if v is not None}
@@ -185,9 +186,12 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             ap.error(str(e))
         run = RunConfig(table1_config(args.size, args.seed, args.density, args.n_train), mcfg, tcfg)
-        st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,
-                   store_file=args.store / f"{name}.pt", max_minutes=args.max_minutes,
-                   progress=not args.no_progress)
+        try:
+            st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,
+                       store_file=args.store / f"{name}.pt", max_minutes=args.max_minutes,
+                       progress=not args.no_progress)
+        except ValueError as e:  # a run that cannot start as asked (e.g. a resume with other inputs)
+            ap.error(str(e))
         print(json.dumps({"name": name, "step": st.step, "seconds": round(st.train_seconds, 1),
                           "last_eval": st.history[-1] if st.history else None}))
         return 0

@@ -38,6 +38,7 @@ def render(store: Path, names: list[str] | None = None) -> str:
         threads = tr.get("threads") or 1
         parents = [f"`{h['init_from']}`" + (f" ({h['grown_blocks']} blocks grown, identity at first)"
                                             if h.get("grown_blocks") else "")
+                   + (" (x̂_0 input gained, zero weight at first)" if h.get("gained_self_cond") else "")
                    for h in tr.get("history") or [] if "init_from" in h]
         out += [f"## {name}", "",
                 f"{tr.get('steps', '?')} steps, {tr.get('cpu_hours', '?')} CPU-hours"

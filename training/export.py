@@ -56,7 +56,8 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
     sd = torch.load(ckpt_path, map_location="cpu", weights_only=True)
     run = RunConfig.from_dict(sd["config"])
     kind, size = run.train.kind, run.data.size
-    name = name or f"{kind}-{size}" + ("" if run.model.conditioning == "all" else f"-{run.model.conditioning}")
+    name = name or (f"{kind}-{size}" + ("-sc" if run.model.self_cond else "")
+                    + ("" if run.model.conditioning == "all" else f"-{run.model.conditioning}"))
     model = UNet(run.model)
     model.load_state_dict(sd["ema"])
     model.eval()

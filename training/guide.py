@@ -32,6 +32,10 @@ from .predict import predict, score
 MATCH = ("kind", "grid_size", "conditioning")
 
 
+def _self_cond(card: dict) -> bool:
+    return bool(card.get("config", {}).get("model", {}).get("self_cond", False))
+
+
 def _write_card(path: Path, card: dict) -> None:
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(card, indent=2) + "\n")
@@ -62,6 +66,8 @@ def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Pat
     for key in MATCH:
         if guide_card.get(key, "all") != card.get(key, "all"):
             raise ValueError(f"guide {key} {guide_card.get(key)!r} differs from {name}'s {card.get(key)!r}")
+    if _self_cond(guide_card) and not _self_cond(card):
+        raise ValueError(f"the guide is self-conditioned and {name} is not: the guide would lack its x̂_0 input")
 
     rel = Path("guides") / f"{name}.pt"
     dest = Path(store) / rel

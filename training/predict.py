@@ -20,19 +20,29 @@ def targets(arrays: dict[str, np.ndarray], idx: np.ndarray | slice) -> torch.Ten
     return torch.from_numpy(arrays["path"][idx][:, None]).float() * 2 - 1
 
 
+def _device(model) -> torch.device:
+    """Where a module's weights are (the training loop's EMA net may be on a
+    GPU); the CPU for a plain callable or a module without weights."""
+    try:
+        return next(model.parameters()).device
+    except (AttributeError, StopIteration, TypeError):
+        return torch.device("cpu")
+
+
 @torch.inference_mode()
 def predict(kind: str, model, arrays, n: int | None = None, steps: int = 10, seed: int = 0,
             batch_size: int = 100, return_trajectory: bool = False):
     """Raw final outputs (N, H, W) for the first n mazes (and x̂_0 trajectories)."""
     n = len(arrays["walls"]) if n is None else min(n, len(arrays["walls"]))
     g = torch.Generator().manual_seed(seed)
+    device = _device(model)
     outs, trajs = [], []
     for i in range(0, n, batch_size):
-        cond = conditions(arrays, slice(i, min(n, i + batch_size)))
+        cond = conditions(arrays, slice(i, min(n, i + batch_size))).to(device)
         x, traj = sample(kind, model, cond, steps, g, return_trajectory=return_trajectory)
-        outs.append(x[:, 0].float().numpy())
+        outs.append(x[:, 0].float().cpu().numpy())
         if return_trajectory:
-            trajs.append(torch.stack(traj, 1)[:, :, 0].float().numpy())
+            trajs.append(torch.stack(traj, 1)[:, :, 0].float().cpu().numpy())
     out = np.concatenate(outs)
     return (out, np.concatenate(trajs)) if return_trajectory else out
 

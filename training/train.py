@@ -191,7 +191,7 @@ SHAPE_FIELDS = ("base_channels", "res_blocks", "attn_levels", "self_cond")  # th
 
 
 def resumed_model_shape(ckpt: Path, store_file: Path | None = None) -> dict:
-    """The base_channels / res_blocks / attn_levels of the run a ``--resume``
+    """The base_channels / res_blocks / attn_levels / self_cond of the run a ``--resume``
     continues: its runs/ checkpoint, else the exported model's card; {} when
     neither exists. So a grown run resumes as itself without repeating
     --res-blocks or --attn-levels."""
@@ -226,6 +226,15 @@ def _ddp_setup() -> tuple[int, int]:
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
     return (dist.get_rank(), world) if world > 1 else (0, 1)
+
+
+def _check_same_input(model: UNetConfig, saved: dict, source: Path) -> None:
+    """A resumed run keeps its inputs: gaining (or losing) the x̂_0 input of
+    self-conditioning is a new run from ``--init``, not a resume."""
+    if bool(saved.get("self_cond", False)) != model.self_cond:
+        have = "is" if saved.get("self_cond") else "is not"
+        raise ValueError(f"{source} {have} self-conditioned and this run {'is' if model.self_cond else 'is not'}: "
+                         "start a new run from it with --init (and a new --name) instead of resuming")
 
 
 def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
@@ -265,6 +274,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
     ckpt = Path(out_dir) / "last.pt"
     if resume and ckpt.exists():
         sd = torch.load(ckpt, map_location=device, weights_only=True)
+        _check_same_input(run.model, sd["config"]["model"], ckpt)
         model.load_state_dict(sd["model"])
         ema.load_state_dict(sd["ema"])
         opt.load_state_dict(sd["opt"])
@@ -275,6 +285,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
             print(f"resumed at step {st.step} with a higher lr than the run left off with: warming up again")
     elif resume and store_file is not None and store_file.exists():
         weights, card = load_weights_from_store(store_file)
+        _check_same_input(run.model, card["config"]["model"], store_file)
         model.load_state_dict(weights)
         ema.load_state_dict(weights)
         st.step, st.train_seconds = card["training"]["steps"], card["training"]["seconds"]

@@ -128,6 +128,8 @@ def test_a_plain_guide_beside_a_self_conditioned_planner_gets_three_channels():
     assert selfcond.wants(guided)
     out = guided(x, t, selfcond.condition(cond, None))
     assert seen == [3] and torch.equal(out, torch.full_like(x, 2.0))
+    with pytest.raises(ValueError, match="self-conditioned guide"):
+        Guided(guide, planner, 2.0)  # the other way round the guide would lack its input
 
 
 def test_the_flow_loss_shows_half_the_rows_their_own_estimate():

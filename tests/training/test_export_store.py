@@ -202,8 +202,14 @@ def test_init_gains_self_conditioning_and_exports_it(tmp_path, data_dir):
         want = parent(x, t, cond)
         got = st.ema.eval()(x, t, selfcond.condition(cond, torch.randn(4, 1, 8, 8, generator=g)))
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
-    sc_out = export(tmp_path / "sc" / "last.pt", tmp_path / "store", data_dir, name="flow-8-sc", eval_mazes=4)
+    sc_out = export(tmp_path / "sc" / "last.pt", tmp_path / "store", data_dir, eval_mazes=4)
+    assert sc_out.name == "flow-8-sc.pt"  # its own default name: never over the plain flow-8
     card = json.loads(sc_out.with_suffix(".json").read_text())
     assert card["config"]["model"]["self_cond"] is True and card["eval"]["n"] == 4
     assert selfcond.wants(exported.load(sc_out))
     assert resumed_model_shape(tmp_path / "sc" / "last.pt")["self_cond"] is True
+    # a resume keeps the inputs: the plain run (or its export) cannot go on as a self-conditioned one
+    with pytest.raises(ValueError, match="is not self-conditioned.*--init"):
+        train(sc, tmp_path / "run", data_dir, resume=True, progress=False)
+    with pytest.raises(ValueError, match="is not self-conditioned.*--init"):
+        train(sc, tmp_path / "none", data_dir, resume=True, store_file=out, progress=False)

@@ -86,6 +86,15 @@ def test_a_guide_of_another_kind_or_a_weight_below_one_is_refused(store):
         attach(store, "flow-8", old / "flow-8.pt", 0.5, data, eval_mazes=4)
     with pytest.raises(ValueError, match="must both exist"):
         attach(store, "flow-16", old / "flow-8.pt", 2.0, data, eval_mazes=4)
+    # a self-conditioned guide would lack its x̂_0 input beside a plain planner
+    sc = store.parent / "sc" / "flow-8.pt"
+    sc.parent.mkdir()
+    shutil.copyfile(old / "flow-8.pt", sc)
+    card = json.loads((old / "flow-8.json").read_text())
+    card["config"]["model"]["self_cond"] = True
+    sc.with_suffix(".json").write_text(json.dumps(card))
+    with pytest.raises(ValueError, match="self-conditioned"):
+        attach(store, "flow-8", sc, 2.0, data, eval_mazes=4)
     assert not (store / "guides").exists()
 
 
