@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from genplanner import selfcond
 from genplanner.maze import Maze
 from genplanner.metrics import evaluate_plan
 from genplanner.samplers import sample
@@ -43,6 +44,8 @@ def test_card_matches_the_model(name, registry):
     assert (STORE / f"{name}.pt").stat().st_size < 50 * 2**20
     planner = m.module.good if card.get("guidance") else m.module
     assert card["parameters"] == sum(p.numel() for p in planner.parameters())
+    # a self-conditioned card is a net that takes x̂_0 (genplanner.selfcond), and only then
+    assert selfcond.wants(planner) == bool(card["config"]["model"].get("self_cond", False))
     assert card["training"]["steps"] > 0 and card["eval"]["n"] > 0
     assert {"batch_1", "batch_64"} <= set(card["latency_ms_per_call"])
 
