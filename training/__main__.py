@@ -154,9 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     if args.cmd == "train":
-        from .train import RunConfig, TrainConfig, model_config_for, resumed_model_shape, train
-        name = args.name or (f"{args.model}-{args.size}" + ("-sc" if args.self_cond else "")
-                             + ("" if args.conditioning == "all" else f"-{args.conditioning}"))
+        from .train import RunConfig, TrainConfig, model_config_for, model_name, resumed_model_shape, train
+        name = args.name or model_name(args.model, args.size, args.conditioning, bool(args.self_cond))
         attn = tuple(sorted(set(args.attn_levels))) if args.attn_levels is not None else None
         overrides = {k: v for k, v in (("base_channels", args.base_channels), ("res_blocks", args.res_blocks),
                                        ("attn_levels", attn), ("self_cond", args.self_cond)) if v is not None}

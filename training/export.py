@@ -24,7 +24,7 @@ from genplanner.samplers import SAMPLERS
 
 from .data import ensure_dataset
 from .predict import predict, score
-from .train import RunConfig, prior_cpu_seconds
+from .train import RunConfig, model_name, prior_cpu_seconds
 
 TIME_CONVENTION = ("data at t=0, noise at t=1; flow: x_t=(1-t)x0+t*x1, Euler from t=1 to 0; "
                    f"diff: DDPM step i in 0..{diffusion.T - 1} shown as t=(i+1)/T, cosine schedule; "
@@ -56,8 +56,7 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
     sd = torch.load(ckpt_path, map_location="cpu", weights_only=True)
     run = RunConfig.from_dict(sd["config"])
     kind, size = run.train.kind, run.data.size
-    name = name or (f"{kind}-{size}" + ("-sc" if run.model.self_cond else "")
-                    + ("" if run.model.conditioning == "all" else f"-{run.model.conditioning}"))
+    name = name or model_name(kind, size, run.model.conditioning, run.model.self_cond)
     model = UNet(run.model)
     model.load_state_dict(sd["ema"])
     model.eval()

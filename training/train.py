@@ -93,6 +93,12 @@ class RunConfig:
                          TrainConfig(**d["train"]))
 
 
+def model_name(kind: str, size: int, conditioning: str = "all", self_cond: bool = False) -> str:
+    """The default name of a run and of its export: KIND-SIZE[-sc][-CONDITIONING]."""
+    return (f"{kind}-{size}" + ("-sc" if self_cond else "")
+            + ("" if conditioning == "all" else f"-{conditioning}"))
+
+
 def model_config_for(kind: str, **overrides) -> UNetConfig:
     base = dict(base_channels=16, channel_mults=(1, 2, 4, 8), res_blocks=1, attn_levels=(3,))
     if kind == "cnn":
