@@ -12,12 +12,16 @@ log=${1:-/dev/stdout}
   python3 -m training eval --tables 2 --sizes 8 16 32 --no-guidance --threads 1  # the plain nets, beside the guided ones
   python3 -m training eval --tables 2 --sizes 48 --no-guidance --threads 1
   python3 -m training eval --tables 4 --sizes 48 --kinds diff --steps 50 --no-guidance --threads 1
+  python3 -m training eval --tables 3 generalisation --sizes 48 --limit 100 --threads 1  # the served flow-48
+  python3 -m training eval --tables 4 --sizes 48 --kinds flow --steps 50 --limit 300 --threads 1
+  python3 -m training eval --tables 4 --sizes 48 --kinds flow --steps 30 20 10 5 1 --limit 300 --threads 1
 } >> "$log" 2>&1 &
 a=$!
 {
   python3 -m training eval --tables 2 --sizes 48 --threads 1
   python3 -m training eval --tables 3 4 verifier generalisation --sizes 48 --limit 100 --figures --threads 1
   python3 -m training eval --tables 4 --sizes 48 --kinds diff --steps 50 --threads 1  # diff-48's 50-step target, all 1,000
+  python3 -m training eval --tables verifier --sizes 48 --threads 1  # best-of-8 target, all 1,000
 } >> "$log" 2>&1 &
 b=$!
 rc=0

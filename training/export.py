@@ -35,6 +35,14 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def training_threads(sd: dict) -> int:
+    """The torch threads the run trained with, as its checkpoint says.  Checkpoints
+    written before session 30 do not say; they get this process's count, as their
+    cards did (``training.curves`` multiplies the wall seconds of the oldest
+    history rows by it)."""
+    return int(sd.get("threads") or torch.get_num_threads())
+
+
 def call_latency_ms(module, size: int, batch: int, repeats: int = 5, t: float | None = None) -> float:
     """Median wall time of one network call, ms (this machine, current threads);
     at time t for every sample if given (a guided step), else random times."""
@@ -86,7 +94,7 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
         "config": sd["config"],
         "training": {"steps": sd["step"], "seconds": round(sd["train_seconds"], 1),
                      "cpu_hours": round(prior_cpu_seconds(sd) / 3600, 3),
-                     "threads": torch.get_num_threads(), "history": sd["history"]},
+                     "threads": training_threads(sd), "history": sd["history"]},
         "data_seed": run.data.seed,
         "eval": dict(metrics, steps=sampler.default_steps, split="eval", seed=0),
         "latency_ms_per_call": {"batch_1": round(call_latency_ms(loaded, size, 1), 2),

@@ -169,7 +169,7 @@ def save_checkpoint(path: Path, run: RunConfig, st: State) -> None:
     tmp = path.with_suffix(".tmp")
     torch.save({"config": asdict(run), "model": st.model.state_dict(), "ema": st.ema.state_dict(),
                 "opt": st.opt.state_dict(), "step": st.step, "train_seconds": st.train_seconds,
-                "cpu_seconds": st.cpu_seconds,
+                "cpu_seconds": st.cpu_seconds, "threads": torch.get_num_threads(),
                 "history": st.history, "warmup_from": st.warmup_from}, tmp)
     tmp.replace(path)
 

@@ -213,3 +213,21 @@ def test_init_gains_self_conditioning_and_exports_it(tmp_path, data_dir):
         train(sc, tmp_path / "run", data_dir, resume=True, progress=False)
     with pytest.raises(ValueError, match="is not self-conditioned.*--init"):
         train(sc, tmp_path / "none", data_dir, resume=True, store_file=out, progress=False)
+
+
+def test_card_names_the_threads_the_run_trained_with_not_the_exporters(tmp_path, data_dir):
+    # training.curves turns the oldest history rows' wall seconds into CPU time
+    # with the card's training.threads, so an export on more threads must not change it
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        train(tiny_run("flow", steps=2), tmp_path / "run", data_dir, progress=False)
+        ckpt = tmp_path / "run" / "last.pt"
+        assert torch.load(ckpt, weights_only=True)["threads"] == 1
+        torch.set_num_threads(2)
+        out = export(ckpt, tmp_path / "store", data_dir, eval_mazes=2)
+        card = json.loads(out.with_suffix(".json").read_text())
+        assert card["training"]["threads"] == 1
+        assert card["latency_ms_per_call"]["threads"] == 2  # latency is the exporter's, and says so
+    finally:
+        torch.set_num_threads(before)
