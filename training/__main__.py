@@ -23,6 +23,16 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m training")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -116,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     x.add_argument("--store", type=Path, default=Path("model_store"))
     x.add_argument("--name", default=None,
                    help="store name (default KIND-SIZE[-CONDITIONING]; one checkpoint only), e.g. flow-48-reflow")
-    x.add_argument("--eval-mazes", type=int, default=None, help="score the card on the first N eval mazes (default all)")
+    x.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the card on the first N eval mazes (default all)")
     x.add_argument("--storage", choices=sorted(exported.STORAGE), default=exported.DEFAULT_STORAGE,
                    help="dtype the weights are stored in (loaded back as float32; genplanner.exported)")
     _common(x)
@@ -133,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     gd.add_argument("--source", default="", help="where the guide came from, for the card (e.g. a git revision)")
     gd.add_argument("--remove", action="store_true", help="drop the planner's guide instead")
     gd.add_argument("--store", type=Path, default=Path("model_store"))
-    gd.add_argument("--eval-mazes", type=int, default=None, help="score the guided planner on the first N eval mazes")
+    gd.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the guided planner on the first N eval mazes")
     _common(gd)
 
     c = sub.add_parser("curves", help="learning curves (validity vs CPU-hours) from the model cards")

@@ -33,7 +33,13 @@ def _device(model) -> torch.device:
 def predict(kind: str, model, arrays, n: int | None = None, steps: int = 10, seed: int = 0,
             batch_size: int = 100, return_trajectory: bool = False):
     """Raw final outputs (N, H, W) for the first n mazes (and x̂_0 trajectories)."""
+    if n is not None and n < 1:
+        raise ValueError(f"n (the number of mazes to plan) must be >= 1 or None for all, got {n}")
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     n = len(arrays["walls"]) if n is None else min(n, len(arrays["walls"]))
+    if n == 0:
+        raise ValueError("no mazes to plan: the split is empty")
     g = torch.Generator().manual_seed(seed)
     device = _device(model)
     outs, trajs = [], []

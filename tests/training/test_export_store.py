@@ -231,3 +231,15 @@ def test_card_names_the_threads_the_run_trained_with_not_the_exporters(tmp_path,
         assert card["latency_ms_per_call"]["threads"] == 2  # latency is the exporter's, and says so
     finally:
         torch.set_num_threads(before)
+
+
+def test_export_refuses_a_card_scored_on_no_mazes(tmp_path, data_dir, capsys):
+    from training.__main__ import main
+    train(tiny_run("flow", steps=2), tmp_path / "run", data_dir, progress=False)
+    ckpt = tmp_path / "run" / "last.pt"
+    with pytest.raises(ValueError, match="must be >= 1"):
+        export(ckpt, tmp_path / "store", data_dir, eval_mazes=0)
+    with pytest.raises(SystemExit) as e:
+        main(["export", str(ckpt), "--store", str(tmp_path / "store"), "--eval-mazes", "0",
+              "--data-dir", str(data_dir)])
+    assert e.value.code == 2 and "--eval-mazes: must be >= 1, got 0" in capsys.readouterr().err
