@@ -83,7 +83,10 @@ async def test_deadline_passing_in_the_queue_gives_504_and_the_rows_never_run(ex
         t0 = time.monotonic()
         late = asyncio.ensure_future(client.post("/plan", json=ask(timeout_ms=100)))
         await until(lambda: app.state.batcher.queued_rows == 1)
-        await until(lambda: time.monotonic() > t0 + 0.25)  # its deadline (t0 + 0.1 + parsing) has passed
+        # the deadline (arrival + 0.1 s) is set before the rows are queued, so it
+        # is at most 0.1 s after this point, however slowly the request was parsed
+        queued_at = time.monotonic()
+        await until(lambda: time.monotonic() > max(t0 + 0.25, queued_at + 0.15))
         gate.open()
         r = await late
         assert r.status_code == 504 and r.json()["error"]["type"] == "deadline_exceeded"
