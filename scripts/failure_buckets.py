@@ -8,7 +8,7 @@ be set side by side. Every model runs on the same mazes and the same noise
 (``training.predict``, scored by ``genplanner.metrics``). Seeds 1 and 2 are
 validation splits used for choosing models (every committed net has won gates on
 seed 1, so its seed-1 score is biased upward; seed 2 is the fresh check, used
-since session 24); seed 0 is the eval split the tables report. For each length bucket it prints mazes, invalid plans and the failure
+since session 24; seeds 3 and 4 were first used in session 32, to settle flow-32); seed 0 is the eval split the tables report. For each length bucket it prints mazes, invalid plans and the failure
 rate; for the invalid plans, how many cells of the A* route the plan misses.
 """
 from __future__ import annotations
