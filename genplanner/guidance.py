@@ -40,7 +40,7 @@ from pathlib import Path
 
 import torch
 
-from . import exported, selfcond
+from . import exported, samplers, selfcond
 
 
 FULL = (0.0, 1.0)
@@ -84,6 +84,7 @@ class Guided(torch.nn.Module):
         if selfcond.wants(guide) and not selfcond.wants(good):
             raise ValueError("a self-conditioned guide needs a self-conditioned planner (it takes x̂_0 as input)")
         self.self_cond = selfcond.wants(good)
+        self.time_shift = samplers.time_shift(good)  # the planner's schedule (samplers.schedule_for)
         self._strip = self.self_cond and not selfcond.wants(guide)
 
     def for_steps(self, steps: int):
@@ -165,13 +166,36 @@ def load_guide(pt_path: Path, card: dict) -> torch.nn.Module | None:
     return exported.load(path)
 
 
+def card_time_shift(card: dict) -> float:
+    """The card's ``time_shift`` (1 when it names none: the uniform schedule);
+    RuntimeError for a bad value, or a shift on a model that is not a flow."""
+    try:
+        shift = samplers.check_time_shift(card.get("time_shift", 1.0))
+    except ValueError as e:
+        raise RuntimeError(f"model card {card.get('name')!r}: {e}") from None
+    if shift != 1.0 and card.get("kind") != "flow":
+        raise RuntimeError(f"model card {card.get('name')!r}: time_shift applies to flow models only, "
+                           f"not {card.get('kind')!r}")
+    return shift
+
+
+def with_time_shift(module, card: dict):
+    """``module`` carrying its card's time shift (``samplers.schedule_for``
+    reads it); unchanged when the card names none."""
+    shift = card_time_shift(card)
+    if shift != 1.0:
+        module.time_shift = shift
+    return module
+
+
 def load_planner(pt_path: Path, card: dict | None = None, guidance: bool = True):
-    """(callable model, card) for sampling: the exported net, wrapped in
-    :class:`Guided` when its card names a guide (and ``guidance`` is on)."""
+    """(callable model, card) for sampling: the exported net with its card's
+    time shift, wrapped in :class:`Guided` when its card names a guide (and
+    ``guidance`` is on)."""
     pt_path = Path(pt_path)
     if card is None:
         card = json.loads(pt_path.with_suffix(".json").read_text())
-    module = exported.load(pt_path)
+    module = with_time_shift(exported.load(pt_path), card)
     guide = load_guide(pt_path, card) if guidance else None
     if guide is None:
         return module, card

@@ -6,7 +6,11 @@ Every sampler is a pair of pure functions:
 Because t is per row, one model call can advance rows that are at different
 steps of different requests (the service's step-level batching relies on it).
 
-- euler (FlowPlanner): t from 1 to 0 in uniform steps, x <- x + (t_next - t) v  (eq. 6)
+- euler (FlowPlanner): t from 1 to 0 in uniform steps, x <- x + (t_next - t) v  (eq. 6);
+  a model may carry a ``time_shift`` s (its card's, set by ``load_planner``):
+  the times are then warped to t' = s t / (1 + (s - 1) t), which keeps both
+  ends and, for s > 1, spends more of the steps near the noise end
+  (:func:`schedule_for`; the shift of rectified-flow samplers at high resolution)
 - ddim (DiffPlanner): deterministic DDIM over an evenly spaced ("trailing")
   sub-sequence of the T = 1000 DDPM steps, any count from 1 to 1000 (eq. 8, 9)
 - one_shot (CNN baseline): a single call, the output is the path logits.
@@ -33,6 +37,31 @@ def euler_schedule(steps: int) -> torch.Tensor:
     if steps < 1:
         raise ValueError(f"Euler steps must be >= 1, got {steps}")
     return torch.linspace(1.0, 0.0, steps + 1)
+
+
+def check_time_shift(shift) -> float:
+    """shift as a float if it is a finite number > 0, else ValueError."""
+    if isinstance(shift, bool) or not isinstance(shift, (int, float)):
+        raise ValueError(f"time_shift must be a number > 0, got {shift!r}")
+    s = float(shift)
+    if not (s > 0.0 and s < float("inf")):  # also rejects NaN
+        raise ValueError(f"time_shift must be a finite number > 0, got {shift!r}")
+    return s
+
+
+def shift_times(t: torch.Tensor, shift: float) -> torch.Tensor:
+    """t' = s t / (1 + (s - 1) t): a monotone map of [0, 1] onto itself (0 -> 0,
+    1 -> 1); s = 1 is the identity, s > 1 moves every time toward the noise end."""
+    s = check_time_shift(shift)
+    if s == 1.0:
+        return t
+    t64 = t.double()
+    return (s * t64 / (1 + (s - 1) * t64)).to(t.dtype)
+
+
+def time_shift(model) -> float:
+    """The time shift a model is sampled with (1: the uniform schedule)."""
+    return check_time_shift(getattr(model, "time_shift", 1.0))
 
 
 def euler_step(model: Model, x, cond, t, t_next):
@@ -85,6 +114,19 @@ SAMPLERS: dict[str, Sampler] = {
 }
 
 
+def schedule_for(kind: str, model, steps: int) -> torch.Tensor:
+    """The times of a run of ``steps`` steps of ``model``: the sampler's
+    schedule, warped by the model's :func:`time_shift` (flow only; a shift on
+    any other kind is refused: its schedule is not a time in [0, 1])."""
+    sched = SAMPLERS[kind].schedule(steps)
+    shift = time_shift(model)
+    if shift == 1.0:
+        return sched
+    if kind != "flow":
+        raise ValueError(f"time_shift applies to flow models only, not {kind!r}")
+    return shift_times(sched, shift)
+
+
 def initial_noise(batch: int, height: int, width: int, generator: torch.Generator | None) -> torch.Tensor:
     """x at the noise end, (B, 1, H, W) standard normal, float32 on the CPU."""
     return torch.randn(batch, 1, height, width, generator=generator)
@@ -97,12 +139,12 @@ def sample(kind: str, model: Model, cond: torch.Tensor, steps: int,
     where trajectory is a list of per-step x̂_0 (B, 1, H, W) or None.
     Path cells are ``x_final > 0``."""
     sampler = SAMPLERS[kind]
+    sched = schedule_for(kind, model, steps).to(cond.device)
     if hasattr(model, "for_steps"):  # a guided planner may guide only runs of enough steps
         model = model.for_steps(steps)
     b, _, h, w = cond.shape
     if x is None:
         x = initial_noise(b, h, w, generator).to(cond.device)
-    sched = sampler.schedule(steps).to(cond.device)
     traj = [] if return_trajectory else None
     x0_hat = None
     for k in range(len(sched) - 1):

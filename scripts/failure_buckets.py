@@ -8,7 +8,9 @@ be set side by side. Every model runs on the same mazes and the same noise
 (``training.predict``, scored by ``genplanner.metrics``). Seeds 1 and 2 are
 validation splits used for choosing models (every committed net has won gates on
 seed 1, so its seed-1 score is biased upward; seed 2 is the fresh check, used
-since session 24; seeds 3 and 4 were first used in session 32, to settle flow-32); seed 0 is the eval split the tables report. For each length bucket it prints mazes, invalid plans and the failure
+since session 24; seeds 3 and 4 were first used in session 32, to settle flow-32; at 32, seeds 5 and 6
+(session 32) and 8 and 9 (session 33) confirmed or refused candidates, and 7 fed a smoke test; at 48, seeds 3 and 4
+refused a time shift in session 33); seed 0 is the eval split the tables report. For each length bucket it prints mazes, invalid plans and the failure
 rate; for the invalid plans, how many cells of the A* route the plan misses.
 """
 from __future__ import annotations
@@ -28,7 +30,7 @@ if str(ROOT) not in sys.path:  # runs from a checkout without `pip install -e .`
     sys.path.insert(0, str(ROOT))
 
 from genplanner import exported  # noqa: E402
-from genplanner.guidance import guide_entry, guide_min_steps, guided  # noqa: E402
+from genplanner.guidance import guide_entry, guide_min_steps, guided, with_time_shift  # noqa: E402
 from genplanner.metrics import summarize  # noqa: E402
 from training.data import generate_split, table1_config  # noqa: E402
 from training.predict import predict, score  # noqa: E402
@@ -73,8 +75,9 @@ def load(spec: str, tmp: Path, guidance: bool = True):
     """(model, card) of an exported model; the card is the .json beside it. A card
     that names a guide (``genplanner.guidance``) gives the guided planner, the guide
     read from the same revision, unless ``guidance`` is off."""
-    module = exported.load(_read(spec, tmp, ".pt"))
+    pt = _read(spec, tmp, ".pt")
     card = json.loads(_read(spec, tmp, ".json").read_text())
+    module = with_time_shift(exported.load(pt), card)
     entry = guide_entry(card) if guidance else None
     if entry is None:
         return module, {k: v for k, v in card.items() if k != "guidance"}

@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from genplanner import selfcond
+from genplanner.samplers import schedule_for
 
 log = logging.getLogger("genplanner.service")
 
@@ -162,7 +163,7 @@ class Batcher:
         cond = cond.reshape(1, *cond.shape[-3:]).float()
         if x.dim() != 4 or x.shape[1] != 1 or x.shape[2:] != cond.shape[2:]:
             raise ValueError(f"x must be (K, 1, {cond.shape[2]}, {cond.shape[3]}), got {tuple(x.shape)}")
-        job = Job(model, cond, model.sampler.schedule(steps).tolist(), int(x.shape[0]), deadline, trajectory)
+        job = Job(model, cond, schedule_for(model.kind, model.module, steps).tolist(), int(x.shape[0]), deadline, trajectory)
         job.outputs, job.trajs, job.remaining = [None] * job.rows, [[] for _ in range(job.rows)], job.rows
         with self._cv:
             if self._closing:

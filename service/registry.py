@@ -23,7 +23,7 @@ import torch
 
 from genplanner import selfcond
 from genplanner.guidance import Guided, load_planner
-from genplanner.samplers import SAMPLERS, initial_noise
+from genplanner.samplers import SAMPLERS, initial_noise, schedule_for
 
 from .errors import ServiceError
 
@@ -86,7 +86,7 @@ def unguided(model: LoadedModel) -> LoadedModel | None:
 def warm_up(model: LoadedModel, calls: int = 2) -> None:
     """Run the sampler's step on one row (TorchScript optimises on first calls)."""
     n = model.grid_size
-    sched = model.sampler.schedule(model.sampler.default_steps)
+    sched = schedule_for(model.kind, model.module, model.sampler.default_steps)
     with torch.inference_mode():
         x = initial_noise(1, n, n, torch.Generator().manual_seed(0))
         cond = selfcond.input_for(model.module, torch.zeros(1, 3, n, n))

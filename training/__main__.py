@@ -1,4 +1,4 @@
-"""``python -m training {data,train,reflow,eval,export,guide,curves} ...`` — see README."""
+"""``python -m training {data,train,reflow,eval,export,guide,shift,curves} ...`` — see README."""
 from __future__ import annotations
 
 import argparse
@@ -146,6 +146,16 @@ def main(argv: list[str] | None = None) -> int:
     gd.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the guided planner on the first N eval mazes")
     _common(gd)
 
+    sh = sub.add_parser("shift", help="set the Euler time shift an exported FlowPlanner is sampled with (training.shift)")
+    sh.add_argument("name", help="the flow planner in --store, e.g. flow-48")
+    sh.add_argument("--time-shift", type=float, default=None,
+                    help="s > 0: Euler times t' = s t / (1 + (s - 1) t); s > 1 puts more steps near the noise end")
+    sh.add_argument("--remove", action="store_true", help="back to the uniform schedule")
+    sh.add_argument("--source", default="", help="where the choice was made, for the card")
+    sh.add_argument("--store", type=Path, default=Path("model_store"))
+    sh.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the shifted planner on the first N eval mazes")
+    _common(sh)
+
     c = sub.add_parser("curves", help="learning curves (validity vs CPU-hours) from the model cards")
     c.add_argument("--store", type=Path, default=Path("model_store"))
     c.add_argument("--out", type=Path, default=Path("docs/results/learning_curves.md"))
@@ -237,6 +247,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.name} guided by {entry['guide']} (w = {entry['weight']:g}, t in {entry['interval']}, runs of {entry['min_steps']}+ steps): validity {ev['validity']:.1f}% "
               f"single-path {ev['single_path']:.1f}% ({ev['n']} mazes, {ev['steps']} steps), "
               f"{entry['latency_ms_per_call']['batch_1']} ms per step at batch 1")
+        return 0
+
+    if args.cmd == "shift":
+        from .shift import remove as remove_shift, set_shift
+        if args.remove:
+            print(f"{args.name}: uniform schedule" if remove_shift(args.store, args.name) else f"{args.name} had no time shift")
+            return 0
+        if args.time_shift is None:
+            ap.error("shift: --time-shift S is required (or --remove)")
+        try:
+            ev = set_shift(args.store, args.name, args.time_shift, args.data_dir, eval_mazes=args.eval_mazes,
+                           source=args.source)
+        except ValueError as e:
+            ap.error(str(e))
+        print(f"{args.name} sampled with time shift {args.time_shift:g}{' (guided)' if ev['guided'] else ''}: "
+              f"validity {ev['validity']:.1f}% single-path {ev['single_path']:.1f}% ({ev['n']} mazes, {ev['steps']} steps)")
         return 0
 
     if args.cmd == "reflow":

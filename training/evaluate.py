@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from genplanner.guidance import FULL, guide_entry, guide_interval, guide_min_steps, load_planner
+from genplanner.guidance import FULL, card_time_shift, guide_entry, guide_interval, guide_min_steps, load_planner
 from genplanner.maze import Maze
 from genplanner.metrics import summarize
 from genplanner.verifier import best_of
@@ -59,7 +59,13 @@ def load_model(store: Path, name: str, guidance: bool = True):
 
 def guidance_note(card: dict, steps: int | None = None) -> str:
     """' (autoguided, w = 2: ...)' for a guided planner sampled with ``steps``
-    steps, else '' (no guide, or a run too short for it: ``min_steps``)."""
+    steps, else '' (no guide, or a run too short for it: ``min_steps``); then
+    ' (Euler time shift s = ...)' for a card with a time shift (``training.shift``)."""
+    shift = card_time_shift(card)
+    return _guide_note(card, steps) + (f" (Euler time shift s = {shift:g})" if shift != 1.0 else "")
+
+
+def _guide_note(card: dict, steps: int | None) -> str:
     entry = guide_entry(card)
     if entry is None:
         return ""
