@@ -39,13 +39,19 @@ def euler_schedule(steps: int) -> torch.Tensor:
     return torch.linspace(1.0, 0.0, steps + 1)
 
 
+MAX_TIME_SHIFT = 1e3  # s and 1/s; beyond it every inner time sits within 1e-3 of an end
+
+
 def check_time_shift(shift) -> float:
-    """shift as a float if it is a finite number > 0, else ValueError."""
+    """shift as a float if it is a number in [1/MAX_TIME_SHIFT, MAX_TIME_SHIFT], else ValueError."""
     if isinstance(shift, bool) or not isinstance(shift, (int, float)):
         raise ValueError(f"time_shift must be a number > 0, got {shift!r}")
-    s = float(shift)
-    if not (s > 0.0 and s < float("inf")):  # also rejects NaN
-        raise ValueError(f"time_shift must be a finite number > 0, got {shift!r}")
+    try:
+        s = float(shift)
+    except OverflowError:  # an int too large for a float
+        raise ValueError(f"time_shift must be at most {MAX_TIME_SHIFT:g}, got {shift!r}") from None
+    if not 1.0 / MAX_TIME_SHIFT <= s <= MAX_TIME_SHIFT:  # also rejects NaN
+        raise ValueError(f"time_shift must be in [{1.0 / MAX_TIME_SHIFT:g}, {MAX_TIME_SHIFT:g}], got {shift!r}")
     return s
 
 
@@ -56,7 +62,8 @@ def shift_times(t: torch.Tensor, shift: float) -> torch.Tensor:
     if s == 1.0:
         return t
     t64 = t.double()
-    return (s * t64 / (1 + (s - 1) * t64)).to(t.dtype)
+    st = s * t64
+    return (st / (st + (1 - t64))).to(t.dtype)  # = s t / (1 + (s - 1) t), exact at both ends
 
 
 def time_shift(model) -> float:

@@ -79,6 +79,8 @@ def unguided(model: LoadedModel) -> LoadedModel | None:
     if not isinstance(model.module, Guided):
         return None
     card = {k: v for k, v in model.card.items() if k != "guidance"}
+    if card.get("time_shift_eval", {}).get("guided"):  # measured with the guide: not this net's score
+        card.pop("time_shift_eval")
     card.update(name=f"{model.name}-unguided", unguided_of=model.name)
     return LoadedModel(card["name"], model.kind, model.grid_size, card, model.module.good)
 

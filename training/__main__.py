@@ -267,6 +267,9 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.cmd == "reflow":
         import time
+        from genplanner.guidance import with_time_shift
+        from genplanner.samplers import time_shift
+
         from .export import sha256
         from .reflow import make_couplings, save_couplings
         card_path = args.teacher.with_suffix(".json")
@@ -276,7 +279,10 @@ def main(argv: list[str] | None = None) -> int:
         if card.get("kind") != "flow":
             ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
         cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
-        teacher = exported.load(args.teacher)
+        try:  # the teacher samples as it is served: on its card's Euler times
+            teacher = with_time_shift(exported.load(args.teacher), card)
+        except RuntimeError as e:
+            ap.error(f"--teacher: {e}")
         train_split = ensure_dataset(cfg, args.data_dir)["train"]
         n = len(train_split["walls"]) if args.limit is None else min(args.limit, len(train_split["walls"]))
         t0 = time.time()
@@ -285,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             ap.error(str(e))
         meta = {"teacher": str(args.teacher), "teacher_sha256": sha256(args.teacher), "steps": args.steps,
+                "teacher_time_shift": time_shift(teacher),
                 "tries": args.tries, "seed": args.seed, "mazes": n, "data": asdict(cfg)}
         save_couplings(args.out, pairs, meta)
         first = int((pairs["tries_used"] == 1).sum())

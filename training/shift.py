@@ -9,7 +9,8 @@ of the steps near the noise end, where the route is chosen.  It costs
 nothing: the step count and the network calls are the same.  The card gets
 ``time_shift`` and ``time_shift_eval`` (the planner as served, with its guide
 if the card names one, scored on the first N eval mazes at its default
-steps); every sampling reader (``genplanner.guidance.load_planner``: eval,
+steps; a guide attached later drops it, as its own eval is then the one
+that samples the planner as served); every sampling reader (``genplanner.guidance.load_planner``: eval,
 service, benchmarks) then samples it with that schedule.  The weights, sha256
 and the export-time ``eval`` (uniform schedule) are left as they are.
 """

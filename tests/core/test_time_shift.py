@@ -41,6 +41,13 @@ def test_shift_keeps_the_ends_and_is_monotone():
     assert torch.equal(shift_times(t, 1.0), t)
 
 
+@pytest.mark.parametrize("s", [1e-3, 0.01, 100.0, 1e3])
+def test_extreme_allowed_shifts_keep_the_ends_exactly(s):
+    w = shift_times(euler_schedule(10), s)
+    assert w[0].item() == 1.0 and w[-1].item() == 0.0 and bool(torch.isfinite(w).all())
+    assert bool((w[1:] <= w[:-1]).all())
+
+
 def test_shift_formula_and_inverse():
     t = torch.tensor([0.25, 0.5, 0.75])
     s = 1.5
@@ -50,7 +57,7 @@ def test_shift_formula_and_inverse():
     torch.testing.assert_close(shift_times(shift_times(t, s), 1 / s), t, rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), "2", None, True])
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), "2", None, True, 1e-17, 1e-4, 1e4, 10**400])
 def test_bad_shifts_are_refused(bad):
     with pytest.raises(ValueError, match="time_shift"):
         check_time_shift(bad)

@@ -76,3 +76,47 @@ def test_bad_requests_are_refused(store, args, match, capsys):
     with pytest.raises(SystemExit):
         main(["shift", *args, "--store", str(store), "--data-dir", str(data)])
     assert match in capsys.readouterr().err
+
+
+def test_a_guided_shifted_card_serves_both_names_on_the_shifted_times(store, tmp_path):
+    """NAME (guided) and NAME-unguided (its own net) both carry the card's shift."""
+    store, data = store
+    old = tmp_path / "old"
+    shutil.copytree(store, old)
+    assert main(["guide", "flow-8", "--guide", str(old / "flow-8.pt"), "--store", str(store),
+                 "--data-dir", str(data), "--eval-mazes", "2"]) == 0
+    assert main(["shift", "flow-8", "--time-shift", "2", "--store", str(store), "--data-dir", str(data),
+                 "--eval-mazes", "2"]) == 0
+    assert json.loads((store / "flow-8.json").read_text())["time_shift_eval"]["guided"]
+    models = Registry.load(store).models
+    assert time_shift(models["flow-8"].module) == 2.0
+    assert time_shift(models["flow-8-unguided"].module) == 2.0
+    assert "time_shift_eval" in models["flow-8"].card and "time_shift_eval" not in models["flow-8-unguided"].card
+    # a guide attached after the shift drops the shift's (unguided) score; its own eval is shifted
+    assert main(["shift", "flow-8", "--remove", "--store", str(store)]) == 0
+    assert main(["guide", "flow-8", "--remove", "--store", str(store)]) == 0
+    assert main(["shift", "flow-8", "--time-shift", "2", "--store", str(store), "--data-dir", str(data),
+                 "--eval-mazes", "2"]) == 0
+    assert main(["guide", "flow-8", "--guide", str(old / "flow-8.pt"), "--store", str(store),
+                 "--data-dir", str(data), "--eval-mazes", "2"]) == 0
+    card = json.loads((store / "flow-8.json").read_text())
+    assert card["time_shift"] == 2.0 and "time_shift_eval" not in card and card["guidance"]["eval"]["n"] == 2
+
+
+@pytest.mark.parametrize("value", [-1, 0, "1.5", 1e9])
+def test_the_registry_refuses_a_card_with_a_bad_shift(store, value):
+    store, _ = store
+    card = json.loads((store / "flow-8.json").read_text())
+    card["time_shift"] = value
+    (store / "flow-8.json").write_text(json.dumps(card))
+    with pytest.raises(RuntimeError, match="time_shift"):
+        Registry.load(store)
+
+
+def test_the_registry_refuses_a_shift_on_a_diffplanner(store):
+    store, _ = store
+    card = json.loads((store / "diff-8.json").read_text())
+    card["time_shift"] = 1.5
+    (store / "diff-8.json").write_text(json.dumps(card))
+    with pytest.raises(RuntimeError, match="flow models only"):
+        Registry.load(store)
