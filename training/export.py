@@ -59,6 +59,13 @@ def call_latency_ms(module, size: int, batch: int, repeats: int = 5, t: float | 
     return sorted(times)[len(times) // 2]
 
 
+def write_card(path: Path, card: dict) -> None:
+    """Replace a model card in one rename, so a reader never sees half a card."""
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(card, indent=2) + "\n")
+    tmp.replace(path)
+
+
 def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None,
            eval_mazes: int | None = None, storage: str = exported.DEFAULT_STORAGE) -> Path:
     sd = torch.load(ckpt_path, map_location="cpu", weights_only=True)
@@ -132,9 +139,7 @@ def refresh_latency(store: Path) -> list[str]:
                 "batch_64": round(call_latency_ms(guided, size, 64, t=mid), 2),
                 "threads": torch.get_num_threads(),
                 "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-        tmp = card_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(card, indent=2) + "\n")
-        tmp.replace(card_path)
+        write_card(card_path, card)
         guided_ms = card.get("guidance", {}).get("latency_ms_per_call")
         lines.append(f"{card['name']}: {card['latency_ms_per_call']}" + (f", guided {guided_ms}" if guided_ms else ""))
     return lines

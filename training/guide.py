@@ -26,7 +26,7 @@ from genplanner.guidance import FULL, check_interval, check_min_steps, load_plan
 from genplanner.metrics import summarize
 
 from .data import DataConfig, ensure_dataset
-from .export import call_latency_ms, sha256
+from .export import call_latency_ms, sha256, write_card
 from .predict import predict, score
 
 MATCH = ("kind", "grid_size", "conditioning")
@@ -34,12 +34,6 @@ MATCH = ("kind", "grid_size", "conditioning")
 
 def _self_cond(card: dict) -> bool:
     return bool(card.get("config", {}).get("model", {}).get("self_cond", False))
-
-
-def _write_card(path: Path, card: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(card, indent=2) + "\n")
-    tmp.replace(path)
 
 
 def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Path,
@@ -96,7 +90,7 @@ def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Pat
                                     "batch_64": round(call_latency_ms(module, size, 64, t=t), 2),
                                     "threads": torch.get_num_threads(),
                                     "measured_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    _write_card(card_path, card)
+    write_card(card_path, card)
     return entry
 
 
@@ -107,7 +101,7 @@ def remove(store: Path, name: str) -> bool:
     entry = card.pop("guidance", None)
     if not entry:
         return False
-    _write_card(card_path, card)
+    write_card(card_path, card)
     guide = Path(store) / entry["guide"]
     for p in (guide, guide.with_suffix(".json")):
         p.unlink(missing_ok=True)

@@ -24,7 +24,7 @@ from genplanner.metrics import summarize
 from genplanner.samplers import check_time_shift
 
 from .data import DataConfig, ensure_dataset
-from .guide import _write_card
+from .export import write_card
 from .predict import predict, score
 
 
@@ -56,7 +56,7 @@ def set_shift(store: Path, name: str, shift: float, data_dir: Path, eval_mazes: 
     card["time_shift_eval"] = dict(metrics, steps=steps, split="eval", seed=0,
                                    guided=bool(entry) and steps >= guide_min_steps(entry),
                                    source=source or None)
-    _write_card(card_path, card)
+    write_card(card_path, card)
     return card["time_shift_eval"]
 
 
@@ -68,5 +68,5 @@ def remove(store: Path, name: str) -> bool:
     card.pop("time_shift", None)
     card.pop("time_shift_eval", None)
     if had:
-        _write_card(card_path, card)
+        write_card(card_path, card)
     return had
