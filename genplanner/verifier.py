@@ -2,7 +2,9 @@
 
 The ranking is (valid first, then single-path, then shortest executable route),
 :meth:`genplanner.metrics.PlanMetrics.rank_key`.  The evaluation CLI and the
-service both select through this function.
+service both select through this function.  Both sample candidate i on
+symmetry i mod 8 of the maze and map it back before it gets here
+(:func:`genplanner.symmetry.to_candidates`, :func:`~genplanner.symmetry.from_candidates`).
 """
 from __future__ import annotations
 

@@ -9,6 +9,7 @@ log=${1:-/dev/stdout}
 {
   python3 -m training eval --tables 2 --sizes 8 16 32 --threads 1
   python3 -m training eval --tables verifier --sizes 8 16 32 --limit 300 --threads 1
+  python3 -m training eval --tables verifier-cnn --threads 1  # the CNN's best-of-8 over the 8 symmetries (~4 min)
   python3 -m training eval --tables 2 --sizes 8 16 32 --no-guidance --threads 1  # the plain nets, beside the guided ones
   python3 -m training eval --tables 2 --sizes 48 --no-guidance --threads 1
   python3 -m training eval --tables 4 --sizes 48 --kinds diff --steps 50 --no-guidance --threads 1

@@ -73,10 +73,11 @@ class JobResult:
 
 @dataclass(eq=False)
 class Job:
-    """One request: K rows of the same maze, model and schedule."""
+    """One request: K rows of one maze (each row may see its own symmetry of
+    it, ``genplanner.symmetry``), one model and one schedule."""
 
     model: object  # a registry.LoadedModel (name, kind, sampler, module)
-    cond: torch.Tensor  # (1, 3, H, W)
+    cond: torch.Tensor  # as submitted: (1, 3, H, W), shared by the rows, or (K, 3, H, W); the worker reads Row.cond
     sched: list[float]  # (steps + 1) sampler times, as Python floats (no tensor op per row per step)
     rows: int
     deadline: float | None  # time.monotonic() seconds
@@ -103,6 +104,7 @@ class Row:
     job: Job
     index: int
     x: torch.Tensor  # (1, H, W) current sampler state
+    cond: torch.Tensor  # (1, 3, H, W) this row's condition
     k: int = 0  # steps done
     x0: torch.Tensor | None = None  # (1, H, W) x̂_0 of the last step, for a self-conditioned model
 
@@ -158,11 +160,19 @@ class Batcher:
 
     def submit(self, model, cond: torch.Tensor, x: torch.Tensor, steps: int,
                deadline: float | None = None, trajectory: bool = False) -> Job:
-        """Queue K rows.  cond: (3, H, W) or (1, 3, H, W); x: (K, 1, H, W) initial noise.
+        """Queue K rows.  cond: (3, H, W) or (1, 3, H, W) for all rows, or
+        (K, 3, H, W), one per row; x: (K, 1, H, W) initial noise.
         Returns the job; ``job.future`` resolves to a :class:`JobResult`."""
-        cond = cond.reshape(1, *cond.shape[-3:]).float()
+        if cond.dim() == 3:
+            cond = cond[None]
+        cond = cond.float()
+        if cond.dim() != 4 or cond.shape[1] != 3:
+            raise ValueError(f"cond must be (3, H, W), (1, 3, H, W) or (K, 3, H, W), got {tuple(cond.shape)}")
         if x.dim() != 4 or x.shape[1] != 1 or x.shape[2:] != cond.shape[2:]:
             raise ValueError(f"x must be (K, 1, {cond.shape[2]}, {cond.shape[3]}), got {tuple(x.shape)}")
+        if cond.shape[0] not in (1, x.shape[0]):
+            raise ValueError(f"cond must be (3, H, W), (1, 3, H, W) or one per row ({x.shape[0]}, 3, H, W), "
+                             f"got {tuple(cond.shape)}")
         job = Job(model, cond, schedule_for(model.kind, model.module, steps).tolist(), int(x.shape[0]), deadline, trajectory)
         job.outputs, job.trajs, job.remaining = [None] * job.rows, [[] for _ in range(job.rows)], job.rows
         with self._cv:
@@ -171,7 +181,9 @@ class Batcher:
             if len(self._pending) + job.rows > self.max_queue_rows:
                 raise Overloaded(f"{len(self._pending)} rows are queued; {job.rows} more would pass "
                                  f"the limit of {self.max_queue_rows}")
-            self._pending.extend(Row(job, i, xi) for i, xi in enumerate(x.float().unbind(0)))
+            per_row = cond.shape[0] > 1
+            self._pending.extend(Row(job, i, xi, cond[i:i + 1] if per_row else cond)
+                                 for i, xi in enumerate(x.float().unbind(0)))
             self._cv.notify_all()
         return job
 
@@ -283,7 +295,7 @@ class Batcher:
                 r.job.started = t0
         # one tensor op per input, not one per row (the times are Python floats)
         x = torch.stack([r.x for r in rows])
-        cond = torch.cat([r.job.cond for r in rows])
+        cond = torch.cat([r.cond for r in rows])
         t = torch.tensor([r.job.sched[r.k] for r in rows])
         t_next = torch.tensor([r.job.sched[r.k + 1] for r in rows])
         module = model.module

@@ -5,9 +5,11 @@
 2. pad the maze with walls to the model's square grid (top-left corner);
 3. draw the K initial noises from a generator seeded by the request, so the
    same seed gives the same answer whatever else shares the batch;
-4. run the K rows through the :class:`~service.batcher.Batcher`;
-5. crop back, score every candidate with the shared metrics and return the
-   best by :meth:`PlanMetrics.rank_key` (valid, then single-path, then short).
+4. run the K rows through the :class:`~service.batcher.Batcher`, candidate i
+   on symmetry i mod 8 of the padded maze (:mod:`genplanner.symmetry`);
+5. map every candidate back and crop it, score it with the shared metrics and
+   return the best by :meth:`PlanMetrics.rank_key` (valid, then single-path,
+   then short).
 """
 from __future__ import annotations
 
@@ -21,8 +23,9 @@ import torch
 
 from genplanner.maze import Maze
 from genplanner.metrics import PlanMetrics, path_cells
-from genplanner.verifier import best_of
 from genplanner.samplers import initial_noise
+from genplanner.symmetry import candidate_symmetry, from_candidates, to_candidates, undo
+from genplanner.verifier import best_of
 
 from .batcher import Batcher, DeadlineExceeded, Overloaded, ShuttingDown
 from .errors import ServiceError, unavailable
@@ -83,7 +86,7 @@ class Planner:
         Raises ServiceError 503 (queue full / shutting down), 504 (deadline),
         499 (client_gone resolved first)."""
         n = job.model.grid_size
-        cond = torch.from_numpy(job.maze.padded(n, n).condition())
+        cond = to_candidates(torch.from_numpy(job.maze.padded(n, n).condition()), job.samples)
         x = initial_noise(job.samples, n, n, torch.Generator().manual_seed(job.seed))
         try:
             batch_job = self.batcher.submit(job.model, cond, x, job.steps, deadline, job.return_trajectory)
@@ -110,12 +113,15 @@ class Planner:
         return await asyncio.to_thread(self.select, job, result)
 
     def select(self, job: PlanJob, result) -> Plan:
-        """Crop every candidate back to the maze, score it, keep the best."""
+        """Map every candidate back from its symmetry, crop it to the maze,
+        score it, keep the best."""
         maze = job.maze
         h, w = maze.shape
-        outputs = result.outputs[:, :h, :w]
+        outputs = from_candidates(torch.from_numpy(result.outputs)).numpy()[:, :h, :w]
         best, metrics, n_valid = best_of(maze, outputs)  # the shared verifier; first of equals
-        traj = None if result.trajectory is None else result.trajectory[best][:, :h, :w]
+        traj = None
+        if result.trajectory is not None:  # the chosen candidate's only
+            traj = undo(torch.from_numpy(result.trajectory[best]), candidate_symmetry(best)).numpy()[:, :h, :w]
         return Plan(job, path_cells(maze, outputs[best]), metrics, n_valid,
                     traj, result.queue_s, result.compute_s)
 

@@ -82,7 +82,10 @@ def build_schemas(s: Settings) -> Schemas:
                                        "or a loaded model's name")
         steps: int | None = Field(None, ge=1, le=s.max_steps,
                                   description="sampler steps; default from the model card, at most its max_steps")
-        samples: int = Field(1, ge=1, le=s.max_samples, description="best-of-K: candidates sampled in one batch")
+        samples: int = Field(1, ge=1, le=s.max_samples,
+                             description="best-of-K: candidates sampled in one batch, candidate i on symmetry "
+                                         "i mod 8 of the maze (turned or mirrored, then mapped back); a one-shot "
+                                         "CNN is deterministic, so its candidates 8 and up repeat 0-7")
         seed: int | None = Field(None, ge=0, le=2**63 - 1, description="same seed, same answer")
         return_trajectory: bool = Field(False, description="include x̂_0 per step (JSON answers only)")
         timeout_ms: int | None = Field(None, ge=1, le=s.request_timeout_ms,

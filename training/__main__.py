@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--store", type=Path, default=Path("model_store"))
     e.add_argument("--out", type=Path, default=Path("docs/results"))
     e.add_argument("--tables", nargs="+", default=["2", "3", "4", "verifier"],
-                   help="which tables: 2 3 4 verifier generalisation")
+                   help="which tables: 2 3 4 verifier verifier-cnn generalisation")
     e.add_argument("--limit", type=int, default=None, help="evaluate only the first N eval mazes")
     e.add_argument("--sizes", type=int, nargs="+", default=None, help="grid sizes for Table 2 / verifier (default all)")
     e.add_argument("--figures", action="store_true", help="also render the Fig. 4/5/6 PNGs")

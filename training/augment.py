@@ -1,4 +1,5 @@
-"""Dihedral augmentation of training batches, and relabelling of its targets.
+"""Dihedral augmentation of training batches (the symmetries:
+:mod:`genplanner.symmetry`), and relabelling of its targets.
 
 The 8 symmetries of the square map a Table-1 maze to another maze the
 generator could have drawn.  Its transformed path is still a shortest route,
@@ -17,12 +18,6 @@ import torch
 
 from genplanner.astar import astar, route_mask
 from genplanner.maze import Maze
-
-
-def dihedral(x: torch.Tensor, k: int) -> torch.Tensor:
-    """One of the 8 symmetries of the square (k in 0..7) on (B, C, H, W)."""
-    x = torch.rot90(x, k % 4, dims=(2, 3))
-    return x.flip(3) if k >= 4 else x
 
 
 def canonical_paths(cond: torch.Tensor) -> torch.Tensor:

@@ -20,6 +20,7 @@ import torch
 from genplanner.guidance import FULL, card_time_shift, guide_entry, guide_interval, guide_min_steps, load_planner
 from genplanner.maze import Maze
 from genplanner.metrics import summarize
+from genplanner.symmetry import from_candidates, to_candidates
 from genplanner.verifier import best_of
 
 from .data import TABLE1, DataConfig, beyond_table1, ensure_dataset, generate_split, table1_config
@@ -126,6 +127,9 @@ HEAD = ("Validity % | Single-Path % | Length Ratio | Branch-Rate % | "
 
 
 def evaluate(kind, module, arrays, steps, limit, samples: int = 1, seed: int = 0) -> dict:
+    """Metrics of one split's first ``limit`` mazes (all: None).  samples > 1:
+    verified best-of-K, candidate i on symmetry i mod 8 of the maze
+    (:mod:`genplanner.symmetry`; square mazes only)."""
     n = len(arrays["walls"]) if limit is None else min(limit, len(arrays["walls"]))
     t0 = time.time()
     if samples == 1:
@@ -139,9 +143,11 @@ def evaluate(kind, module, arrays, steps, limit, samples: int = 1, seed: int = 0
         with torch.inference_mode():
             for i0 in range(0, n, per_call):
                 idx = slice(i0, min(n, i0 + per_call))
-                cond = conditions(arrays, idx).repeat_interleave(samples, dim=0)
+                # candidate i of a maze sees symmetry i mod 8 of it (genplanner.symmetry)
+                cond = torch.cat([to_candidates(c, samples) for c in conditions(arrays, idx)])
                 x, _ = sample(kind, module, cond, steps, g)
-                x = x[:, 0].numpy().reshape(-1, samples, *x.shape[2:])
+                x = torch.stack([from_candidates(xm) for xm in x.reshape(-1, samples, *x.shape[1:])])
+                x = x[:, :, 0].numpy()
                 for j, i in enumerate(range(idx.start, idx.stop)):
                     maze = Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
                     _, best, n_valid = best_of(maze, x[j], int(arrays["length"][i]))
@@ -234,7 +240,8 @@ def run_eval(args) -> dict:
         results["tables"]["4"] = t4
 
     if "verifier" in args.tables:
-        md += ["\n## Verified best-of-8 (FlowPlanner, 10 Euler steps, 8 candidates in one batch)\n",
+        md += ["\n## Verified best-of-8 (FlowPlanner, 10 Euler steps, 8 candidates in one batch; "
+               "candidate i on symmetry i of the maze, genplanner.symmetry)\n",
                f"| Size | {HEAD} |", "|" + "---|" * 9]
         tv = {}
         for size in sizes:
@@ -244,6 +251,19 @@ def run_eval(args) -> dict:
             md.append(_row([f"{size}×{size}" + (guidance_note(loaded[1], 10) if loaded else "")], row, None))
             print(md[-1], flush=True)
         results["tables"]["verifier"] = tv
+
+    if "verifier-cnn" in args.tables:
+        md += ["\n## Verified best-of-8, CNN baseline (one pass per candidate; the 8 candidates are the 8 "
+               "symmetries of the maze, genplanner.symmetry, so they differ though the net is deterministic)\n",
+               f"| Size | {HEAD} |", "|" + "---|" * 9]
+        tc = {}
+        for size in sizes:
+            loaded = load_model(store, f"cnn-{size}")
+            row = evaluate("cnn", loaded[0], data[size], 1, args.limit, samples=8) if loaded else None
+            tc[str(size)] = row
+            md.append(_row([f"{size}×{size}"], row, None))
+            print(md[-1], flush=True)
+        results["tables"]["verifier-cnn"] = tc
 
     if "generalisation" in args.tables:
         loaded = load_model(store, "flow-48")

@@ -30,8 +30,9 @@ from genplanner import exported
 from genplanner.metrics import summarize
 from genplanner.nn.grow import SELF_COND_STEM, load_grown
 from genplanner.nn.unet import UNet, UNetConfig, check_size
+from genplanner.symmetry import dihedral
 
-from .augment import canonical_paths, dihedral
+from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
 from .predict import conditions, predict, score, targets

@@ -12,6 +12,7 @@ from svc_helpers import Gate, tiny_unet
 
 from genplanner import codec
 from genplanner.samplers import initial_noise, sample, schedule_for
+from genplanner.symmetry import dihedral
 from service.batcher import Batcher, DeadlineExceeded, Overloaded, ShuttingDown
 from service.registry import LoadedModel
 
@@ -89,6 +90,32 @@ def test_no_batching_gives_the_same_answer():
     assert all(len(t) == 1 for t in gate.calls) and len(gate.calls) == 2 * 2 * 3
     for i, (m, r) in enumerate(zip(MAZES, results)):
         assert_same_answer(r.outputs, solo("flow", net, cond_of(m), noise(2, seed=i), 3))
+
+
+@pytest.mark.parametrize("self_cond", [False, True])
+def test_rows_of_one_job_may_each_see_their_own_condition(self_cond):
+    """Best-of-K sends candidate i on symmetry i of the maze (genplanner.symmetry):
+    each row is stepped on its own condition, and gets the answer it would get alone."""
+    net = tiny_unet("flow", seed=8, self_cond=self_cond)
+    conds = torch.stack([cond_of(MAZES[0]), cond_of(MAZES[1]), dihedral(cond_of(MAZES[0]), 1)])
+    x = noise(3, 4)
+    x[2] = x[0]  # rows 0 and 2: the same noise, the maze turned
+    b = make()
+    b.start()
+    job = b.submit(loaded("flow", net), conds, x, steps=3)
+    res = job.future.result(timeout=20)
+    b.close()
+    for i in range(3):
+        assert_same_answer(res.outputs[i:i + 1], solo("flow", net, conds[i], x[i:i + 1], 3))
+    assert not np.allclose(res.outputs[0], res.outputs[2], atol=1e-3)  # the conditions mattered
+
+
+def test_a_condition_per_row_must_match_the_rows():
+    b = make()
+    for cond in (torch.zeros(2, 3, N, N), torch.zeros(N, N), torch.zeros(1, 1, 3, N, N), torch.zeros(3, 4, N, N)):
+        with pytest.raises(ValueError, match="cond must be"):
+            b.submit(loaded("flow", tiny_unet("flow", 1)), cond, noise(3, 0), steps=2)
+    assert b.queued_rows == 0
 
 
 def test_finished_rows_leave_at_once_and_models_take_turns():

@@ -8,7 +8,9 @@ import torch
 from svc_helpers import tiny_unet, write_model
 
 from genplanner import codec, exported
+from genplanner.astar import astar, route_mask
 from genplanner.metrics import evaluate_plan
+from genplanner.symmetry import dihedral
 from service.batcher import Batcher, JobResult
 from service.errors import ServiceError
 from service.planner import Planner
@@ -105,6 +107,41 @@ async def test_padding_and_cropping_with_the_oracle(oracle_store, planner_for):
         assert plan.valid_samples == 2
 
 
+async def test_best_of_k_samples_candidate_i_on_symmetry_i_of_the_padded_maze(store, planner_for):
+    p = planner_for(store, max_samples=16)
+    seen = []
+    submit = p.batcher.submit
+
+    def spy(model, cond, x, *args, **kw):
+        seen.append(cond.clone())
+        return submit(model, cond, x, *args, **kw)
+
+    p.batcher.submit = spy
+    plan = await p.run(p.prepare(MAZE, samples=10, seed=3, return_trajectory=True))
+    (cond,) = seen
+    padded = torch.from_numpy(MAZE.padded(8, 8).condition())
+    assert cond.shape == (10, 3, 8, 8)
+    for i in range(10):
+        assert torch.equal(cond[i], dihedral(padded, i % 8))
+    assert plan.trajectory.shape == (plan.job.steps, 3, 4)
+
+
+def test_a_candidate_solved_in_its_own_symmetry_is_mapped_back_onto_the_maze(store, planner_for):
+    p = planner_for(store)
+    maze = codec.parse_grid(["S..#", ".#..", "..#G"])
+    job = p.prepare(maze, samples=8)
+    route = route_mask(astar(*[getattr(maze.padded(8, 8), f) for f in ("walls", "start", "goal")]), (8, 8))
+    route = torch.from_numpy(route.astype(np.float32) * 2 - 1)
+    outputs = -torch.ones(8, 8, 8)
+    outputs[3] = dihedral(route, 3)  # only candidate 3 is a plan, drawn on its own symmetry (a turn:
+    # not its own inverse, so mapping it back the wrong way would show)
+    traj = torch.stack([torch.stack([o, o]) for o in outputs])  # (K, steps, H, W)
+    plan = p.select(job, JobResult(outputs.numpy(), traj.numpy(), 0.0, 0.0))
+    assert plan.valid_samples == 1 and plan.metrics.validity and plan.metrics.single_path
+    assert np.array_equal(plan.mask, route.numpy()[:3, :4] > 0)
+    assert np.array_equal(plan.trajectory, np.stack([route.numpy()[:3, :4]] * 2))
+
+
 def test_best_of_k_prefers_valid_then_single_path_then_short(store, planner_for):
     p = planner_for(store)
     maze = codec.parse_grid(["S...", "....", "...G"])
@@ -117,7 +154,9 @@ def test_best_of_k_prefers_valid_then_single_path_then_short(store, planner_for)
     clean = -np.ones((8, 8))
     clean[0, :4] = clean[:3, 3] = 1  # along the top, down the right: one clean path
     outputs = np.stack([invalid, branchy, long, clean]).astype(np.float32)
-    plan = p.select(job, JobResult(outputs, None, 0.0, 0.0))
+    # candidate i comes back in symmetry i of the padded maze (genplanner.symmetry)
+    turned = np.stack([dihedral(torch.from_numpy(o), k).numpy() for k, o in enumerate(outputs)])
+    plan = p.select(job, JobResult(turned, None, 0.0, 0.0))
     assert plan.valid_samples == 3
     assert plan.metrics.single_path and plan.metrics.path_length == 5
     assert plan.metrics == evaluate_plan(maze, clean[:3, :4])

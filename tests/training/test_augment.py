@@ -6,7 +6,8 @@ import torch
 
 from genplanner.maze import Maze
 from genplanner.metrics import evaluate_plan
-from training.augment import canonical_paths, dihedral
+from genplanner.symmetry import dihedral
+from training.augment import canonical_paths
 from training.data import DataConfig, generate_split
 from training.predict import conditions, targets
 from training.train import TrainConfig, train
