@@ -239,31 +239,25 @@ def run_eval(args) -> dict:
                 print(md[-1], flush=True)
         results["tables"]["4"] = t4
 
-    if "verifier" in args.tables:
-        md += ["\n## Verified best-of-8 (FlowPlanner, 10 Euler steps, 8 candidates in one batch; "
-               "candidate i on symmetry i of the maze, genplanner.symmetry)\n",
-               f"| Size | {HEAD} |", "|" + "---|" * 9]
+    verifier_tables = {  # table -> (kind, steps, heading)
+        "verifier": ("flow", 10, "Verified best-of-8 (FlowPlanner, 10 Euler steps, 8 candidates in one batch; "
+                                 "candidate i on symmetry i of the maze, genplanner.symmetry)"),
+        "verifier-cnn": ("cnn", 1, "Verified best-of-8, CNN baseline (one pass per candidate; the 8 candidates are "
+                                   "the 8 symmetries of the maze, genplanner.symmetry, so they differ though the net "
+                                   "is deterministic)"),
+    }
+    for table, (kind, steps, heading) in verifier_tables.items():
+        if table not in args.tables:
+            continue
+        md += [f"\n## {heading}\n", f"| Size | {HEAD} |", "|" + "---|" * 9]
         tv = {}
         for size in sizes:
-            loaded = load_model(store, f"flow-{size}")
-            row = evaluate("flow", loaded[0], data[size], 10, args.limit, samples=8) if loaded else None
+            loaded = load_model(store, f"{kind}-{size}")
+            row = evaluate(kind, loaded[0], data[size], steps, args.limit, samples=8) if loaded else None
             tv[str(size)] = row
-            md.append(_row([f"{size}×{size}" + (guidance_note(loaded[1], 10) if loaded else "")], row, None))
+            md.append(_row([f"{size}×{size}" + (guidance_note(loaded[1], steps) if loaded else "")], row, None))
             print(md[-1], flush=True)
-        results["tables"]["verifier"] = tv
-
-    if "verifier-cnn" in args.tables:
-        md += ["\n## Verified best-of-8, CNN baseline (one pass per candidate; the 8 candidates are the 8 "
-               "symmetries of the maze, genplanner.symmetry, so they differ though the net is deterministic)\n",
-               f"| Size | {HEAD} |", "|" + "---|" * 9]
-        tc = {}
-        for size in sizes:
-            loaded = load_model(store, f"cnn-{size}")
-            row = evaluate("cnn", loaded[0], data[size], 1, args.limit, samples=8) if loaded else None
-            tc[str(size)] = row
-            md.append(_row([f"{size}×{size}"], row, None))
-            print(md[-1], flush=True)
-        results["tables"]["verifier-cnn"] = tc
+        results["tables"][table] = tv
 
     if "generalisation" in args.tables:
         loaded = load_model(store, "flow-48")

@@ -67,3 +67,30 @@ def test_each_maze_gets_its_eight_symmetries_in_one_batch():
             view = cond[8 * i + k]
             turned = torch.rot90(given[i], k % 4, dims=(1, 2))
             assert torch.equal(view, turned.flip(2) if k >= 4 else turned), (i, k)
+
+
+def test_eval_cli_writes_the_cnn_best_of_8_table(tmp_path, monkeypatch):
+    """``eval --tables verifier-cnn``: one pass per candidate, the 8 symmetries."""
+    import argparse
+    from dataclasses import replace
+
+    from tiny_run import tiny_run
+    from training import evaluate as ev
+    from training.export import export
+    from training.train import train
+
+    train(tiny_run("cnn", steps=2), tmp_path / "run", tmp_path / "data", progress=False)
+    export(tmp_path / "run" / "last.pt", tmp_path / "store", tmp_path / "data", name="cnn-8", eval_mazes=2)
+
+    def fake(cfg, data_dir, workers=None):
+        return {"eval": generate_split(replace(cfg, n_train=0, n_eval=4, min_length=1), "eval", workers=1)}
+
+    monkeypatch.setattr(ev, "ensure_dataset", fake)
+    args = argparse.Namespace(store=tmp_path / "store", out=tmp_path / "out", tables=["verifier-cnn"], limit=None,
+                              sizes=[8], figures=False, seed=0, density=(0.3, 0.3), data_dir=tmp_path / "data",
+                              no_guidance=False, kinds=None, steps=None)
+    res = ev.run_eval(args)
+    row = res["tables"]["verifier-cnn"]["8"]
+    assert row["n"] == 4 and row["samples"] == 8 and row["steps"] == 1
+    md = (tmp_path / "out" / "tables_verifier-cnn_size8.md").read_text()
+    assert "CNN baseline" in md and "| 8×8 |" in md
