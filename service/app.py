@@ -3,14 +3,21 @@
 Start-up: load every model of the store, run a warm-up step on each, start the
 batcher's worker thread, then report ready.  Shut-down: stop taking requests
 (503), let in-flight rows finish (up to ``shutdown_timeout_s``), stop the worker.
+
+Only the batcher's worker runs torch on ``threads`` threads.  The event loop
+and the threads of ``asyncio.to_thread`` (model loading, candidate scoring)
+run torch on one: a second OpenMP team anywhere in the process, even an idle
+one, made every model call of the worker slower (measured, session 34: a
+10-step ``flow-48`` request took ~700 ms in the batcher after a 2-thread team
+had converted float16 weights at load, ~210 ms without one).
 """
 from __future__ import annotations
 
 import asyncio
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
 
-import torch
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
@@ -23,6 +30,7 @@ from .registry import Registry, warm_up
 from .routes import router
 from .schemas import build_schemas, openapi_extra
 from .settings import Settings
+from .threads import one_torch_thread
 
 log = logging.getLogger("genplanner.service")
 
@@ -31,7 +39,9 @@ log = logging.getLogger("genplanner.service")
 async def lifespan(app: FastAPI):
     s: Settings = app.state.settings
     metrics: ServiceMetrics = app.state.metrics
-    torch.set_num_threads(s.threads)
+    one_torch_thread()  # the event loop's thread; the batcher's worker sets its own `threads`
+    asyncio.get_running_loop().set_default_executor(
+        ThreadPoolExecutor(thread_name_prefix="genplanner-io", initializer=one_torch_thread))
     registry = await asyncio.to_thread(Registry.load, s.model_store)
     batcher = Batcher(s.max_batch_rows, s.max_wait_ms, s.max_queue_rows, s.threads,
                       on_step=metrics.on_step, on_drop=metrics.on_drop)

@@ -48,6 +48,8 @@ import torch
 from genplanner import selfcond
 from genplanner.samplers import schedule_for
 
+from .threads import pin_torch_threads
+
 log = logging.getLogger("genplanner.service")
 
 
@@ -204,7 +206,7 @@ class Batcher:
 
     def _run(self) -> None:
         if self.threads:
-            torch.set_num_threads(self.threads)
+            pin_torch_threads(self.threads)
         with torch.inference_mode():
             try:
                 if self._warm_up is not None:
