@@ -56,11 +56,21 @@ def pick_model(cards: dict[str, dict], kind: str, size: int) -> tuple[str | None
 
 
 def subset_store(store: Path, names: list[str]) -> Path:
-    """A temporary store holding only ``names`` (symlinks), so servers start fast."""
+    """A temporary store holding only ``names`` (symlinks), so servers start fast,
+    with the autoguidance guides their cards name (``guides/NAME.pt`` and its card)."""
     out = Path(tempfile.mkdtemp(prefix="genplanner_bench_store_"))
     for n in names:
         for ext in (".pt", ".json"):
             (out / f"{n}{ext}").symlink_to((Path(store) / f"{n}{ext}").resolve())
+        entry = json.loads((Path(store) / f"{n}.json").read_text()).get("guidance")
+        if entry:
+            guide = Path(entry["guide"])
+            for ext in (".pt", ".json"):
+                src = (Path(store) / guide).with_suffix(ext)
+                dest = (out / guide).with_suffix(ext)
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                if src.exists() and not dest.exists():
+                    dest.symlink_to(src.resolve())
     return out
 
 
