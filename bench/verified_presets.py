@@ -98,6 +98,13 @@ def main(argv=None) -> None:
         f"the {'Table-1 eval split' if args.seed == 0 else f'seed-{args.seed} split'} at {size}×{size}  ",
         "Latency: one request (one maze: K rows in one batch, S steps, then the verifier), in process, no HTTP, "
         f"median of {args.repeats}\n",
+    ]
+    entry = card.get("guidance")
+    if entry:
+        lines.append(f"Guidance: `{card['name']}` is autoguided (w = {entry['weight']:g}, runs of "
+                     f"{entry.get('min_steps', 1)}+ steps): a guided step is one planner call and one guide call; "
+                     "the calls column counts planner calls\n")
+    lines += [
         "| K × steps | network calls | Validity % | Single-Path % | Length Ratio | latency ms |",
         "|---|---|---|---|---|---|",
     ]
