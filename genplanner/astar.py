@@ -9,6 +9,12 @@ the node nearest the goal (lowest h, i.e. deepest), then the node pushed first.
 Neighbours are expanded in the fixed order up, down, left, right
 (:data:`genplanner.maze.NEIGHBOURS`).  A node's parent is the first one that
 reached it with its final g value.
+
+An optional per-cell ``cost`` (the price of entering a cell, every value >= 1)
+turns the search into a weighted one; the Manhattan heuristic stays admissible
+and consistent because no move costs less than 1.  :func:`belief_costs` builds
+costs that keep every route shortest in moves and only break the ties among
+the shortest ones, toward the cells a plan estimate favours.
 """
 from __future__ import annotations
 
@@ -19,8 +25,11 @@ import numpy as np
 from .maze import Cell
 
 
-def astar(blocked: np.ndarray, start: Cell, goal: Cell) -> list[Cell] | None:
+def astar(blocked: np.ndarray, start: Cell, goal: Cell, cost: np.ndarray | None = None) -> list[Cell] | None:
     """Shortest 4-neighbour route from start to goal avoiding ``blocked`` cells.
+
+    cost: None (every move costs 1) or an (H, W) array of finite values >= 1,
+    the price of entering each cell; the route then has the least total cost.
 
     blocked: (H, W) bool array, True = impassable.  start/goal must be inside.
     Returns the route as a list of cells from start to goal inclusive (its
@@ -29,6 +38,13 @@ def astar(blocked: np.ndarray, start: Cell, goal: Cell) -> list[Cell] | None:
     there only if they are free; a blocked start or goal gives None.
     """
     h, w = blocked.shape
+    if cost is not None:
+        cost = np.asarray(cost, dtype=np.float64)
+        if cost.shape != (h, w):
+            raise ValueError(f"cost must have the maze's shape {(h, w)}, got {cost.shape}")
+        if not (np.isfinite(cost).all() and (cost >= 1).all()):
+            raise ValueError("cost must be finite and >= 1 in every cell (the heuristic counts moves)")
+        price = cost.ravel().tolist()
     free = (~np.asarray(blocked, dtype=bool)).ravel().tolist()
     s = start[0] * w + start[1]
     g_idx = goal[0] * w + goal[1]
@@ -56,7 +72,7 @@ def astar(blocked: np.ndarray, start: Cell, goal: Cell) -> list[Cell] | None:
             return route[::-1]
         closed[node] = True
         r, c = divmod(node, w)
-        g_next = gscore[node] + 1
+        g_node = gscore[node]
         # up, down, left, right — the fixed NEIGHBOURS order
         for nb, ok in (
             (node - w, r > 0),
@@ -64,13 +80,29 @@ def astar(blocked: np.ndarray, start: Cell, goal: Cell) -> list[Cell] | None:
             (node - 1, c > 0),
             (node + 1, c < w - 1),
         ):
-            if ok and free[nb] and not closed[nb] and g_next < gscore[nb]:
+            if not (ok and free[nb] and not closed[nb]):
+                continue
+            g_next = g_node + (1 if cost is None else price[nb])
+            if g_next < gscore[nb]:
                 gscore[nb] = g_next
                 parent[nb] = node
                 hn = abs(nb // w - gr) + abs(nb % w - gc)
                 push(heap, (g_next + hn, hn, counter, nb))
                 counter += 1
     return None
+
+
+def belief_costs(belief: np.ndarray) -> np.ndarray:
+    """Per-cell costs 1 + eps * (1 - p) for a plan estimate ``belief`` (H, W) in
+    [-1, 1] (p = (belief + 1) / 2, clipped to [0, 1]; +1 = on the path), with
+    eps = 1 / (H W + 1): a route's extra cost is below 1, so :func:`astar` with
+    these costs still returns a route of the fewest moves, and among those the
+    one through the cells the estimate favours most."""
+    b = np.asarray(belief, dtype=np.float64)
+    if b.ndim != 2:
+        raise ValueError(f"belief must be (H, W), got shape {b.shape}")
+    p = np.clip((np.nan_to_num(b, nan=-1.0) + 1) / 2, 0.0, 1.0)
+    return 1.0 + (1.0 - p) / (b.size + 1)
 
 
 def route_mask(route: list[Cell], shape: tuple[int, int]) -> np.ndarray:

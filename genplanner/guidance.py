@@ -85,6 +85,7 @@ class Guided(torch.nn.Module):
             raise ValueError("a self-conditioned guide needs a self-conditioned planner (it takes x̂_0 as input)")
         self.self_cond = selfcond.wants(good)
         self.time_shift = samplers.time_shift(good)  # the planner's schedule (samplers.schedule_for)
+        self.flow_sampler = getattr(good, "flow_sampler", "euler")  # and its sampler (samplers.sampler_for)
         self._strip = self.self_cond and not selfcond.wants(guide)
 
     def for_steps(self, steps: int):
@@ -179,23 +180,38 @@ def card_time_shift(card: dict) -> float:
     return shift
 
 
-def with_time_shift(module, card: dict):
+def card_sampler(card: dict) -> str:
+    """The card's ``sampler`` (its kind's default when it names none);
+    RuntimeError for one its kind cannot run."""
+    kind = card.get("kind")
+    name = card.get("sampler", samplers.SAMPLERS[kind].name if kind in samplers.SAMPLERS else None)
+    try:
+        return samplers.check_sampler(kind, name)
+    except ValueError as e:
+        raise RuntimeError(f"model card {card.get('name')!r}: {e}") from None
+
+
+def with_sampling(module, card: dict):
     """``module`` carrying its card's time shift (``samplers.schedule_for``
-    reads it); unchanged when the card names none."""
+    reads it) and, for a flow model, its sampler (``samplers.sampler_for``);
+    unchanged when the card names the defaults."""
     shift = card_time_shift(card)
+    sampler = card_sampler(card)
     if shift != 1.0:
         module.time_shift = shift
+    if card.get("kind") == "flow" and sampler != "euler":
+        module.flow_sampler = sampler
     return module
 
 
 def load_planner(pt_path: Path, card: dict | None = None, guidance: bool = True):
     """(callable model, card) for sampling: the exported net with its card's
-    time shift, wrapped in :class:`Guided` when its card names a guide (and
+    time shift and sampler, wrapped in :class:`Guided` when its card names a guide (and
     ``guidance`` is on)."""
     pt_path = Path(pt_path)
     if card is None:
         card = json.loads(pt_path.with_suffix(".json").read_text())
-    module = with_time_shift(exported.load(pt_path), card)
+    module = with_sampling(exported.load(pt_path), card)
     guide = load_guide(pt_path, card) if guidance else None
     if guide is None:
         return module, card

@@ -7,6 +7,13 @@ Because t is per row, one model call can advance rows that are at different
 steps of different requests (the service's step-level batching relies on it).
 
 - euler (FlowPlanner): t from 1 to 0 in uniform steps, x <- x + (t_next - t) v  (eq. 6);
+- heun (FlowPlanner, second order): the same times; each step's Euler move is
+  corrected by the velocity at its end, x <- x + (t_next - t) (v + v') / 2,
+  except the last step (t_next = 0), which stays Euler (as in Karras et al.'s
+  EDM sampler): S steps cost 2 S - 1 network calls (:func:`calls_per_run`).
+  A flow card's ``sampler`` field ("euler" or "heun") picks one; the model
+  then carries it (``flow_sampler``, set by ``genplanner.guidance.with_sampling``)
+  and :func:`sampler_for` hands it out;
   a model may carry a ``time_shift`` s (its card's, set by ``load_planner``):
   the times are then warped to t' = s t / (1 + (s - 1) t), which keeps both
   ends and, for s > 1, spends more of the steps near the noise end
@@ -78,6 +85,29 @@ def euler_step(model: Model, x, cond, t, t_next):
     return x_next, x0_hat
 
 
+def heun_step(model: Model, x, cond, t, t_next):
+    """One Heun step (module docstring).  Rows whose t_next is 0 take the Euler
+    step alone; when any row has a corrector, the net's second call, at the
+    Euler end point, covers the whole batch (a per-row model, such as a
+    partly guided batch of the service, is a function of the batch it was
+    made for) and the last-step rows keep their Euler result.  A
+    self-conditioned net's second call is shown the first call's x̂_0 (cond
+    then has the x̂_0 channel after the condition: ``genplanner.selfcond``).
+    Returns (x_next, x̂_0), x̂_0 from the last call that counts for each row."""
+    v = model(x, t, cond).float()
+    x0_hat = flow.x0_estimate(x, v, t)
+    dt = (t_next - t).to(x.dtype).reshape(-1, 1, 1, 1)
+    x_euler = x + dt * v
+    more = (t_next > 0).reshape(-1, 1, 1, 1)
+    if not bool(more.any()):
+        return x_euler, x0_hat
+    if cond.shape[1] > selfcond.COND:  # the x̂_0 input: this step's first estimate
+        cond = selfcond.condition(selfcond.strip(cond), x0_hat)
+    v2 = model(x_euler, t_next, cond).float()
+    x_next = torch.where(more, x + dt * 0.5 * (v + v2), x_euler)
+    return x_next, torch.where(more, flow.x0_estimate(x_euler, v2, t_next), x0_hat)
+
+
 def ddim_schedule(steps: int) -> torch.Tensor:
     """Integer DDPM steps (as floats) T-1 > ... > 0-ish, then -1 (clean data).
 
@@ -114,18 +144,50 @@ class Sampler:
     max_steps: int
 
 
-SAMPLERS: dict[str, Sampler] = {
+SAMPLERS: dict[str, Sampler] = {  # each kind's default sampler
     "flow": Sampler("euler", euler_schedule, euler_step, 10, 1000),
     "diff": Sampler("ddim", ddim_schedule, ddim_step, 10, diffusion.T),
     "cnn": Sampler("one_shot", one_shot_schedule, one_shot_step, 1, 1),
 }
+# the samplers a flow model may name (its card's "sampler"); both walk the same times
+FLOW_SAMPLERS: dict[str, Sampler] = {
+    "euler": SAMPLERS["flow"],
+    "heun": Sampler("heun", euler_schedule, heun_step, 6, 1000),
+}
+
+
+def check_sampler(kind: str, name) -> str:
+    """name if ``kind`` may be sampled with it, else ValueError."""
+    allowed = sorted(FLOW_SAMPLERS) if kind == "flow" else [SAMPLERS[kind].name] if kind in SAMPLERS else []
+    if not allowed:
+        raise ValueError(f"model kind must be one of {sorted(SAMPLERS)}, got {kind!r}")
+    if name not in allowed:
+        raise ValueError(f"a {kind} model is sampled with {' or '.join(allowed)}, not {name!r}")
+    return name
+
+
+def sampler_for(kind: str, model) -> Sampler:
+    """The sampler ``model`` runs with: its ``flow_sampler`` for a flow model
+    (default euler), else the kind's own."""
+    if kind != "flow":
+        return SAMPLERS[kind]
+    return FLOW_SAMPLERS[check_sampler(kind, getattr(model, "flow_sampler", "euler"))]
+
+
+def calls_per_run(kind: str, model, steps: int) -> int:
+    """Network calls of one run of ``steps`` steps (a guided planner's guide not
+    counted): 2 steps - 1 for heun, steps for the others (1 for the CNN)."""
+    name = sampler_for(kind, model).name
+    if name == "heun":
+        return 2 * steps - 1
+    return 1 if name == "one_shot" else steps
 
 
 def schedule_for(kind: str, model, steps: int) -> torch.Tensor:
     """The times of a run of ``steps`` steps of ``model``: the sampler's
     schedule, warped by the model's :func:`time_shift` (flow only; a shift on
     any other kind is refused: its schedule is not a time in [0, 1])."""
-    sched = SAMPLERS[kind].schedule(steps)
+    sched = sampler_for(kind, model).schedule(steps)
     shift = time_shift(model)
     if shift == 1.0:
         return sched
@@ -145,7 +207,7 @@ def sample(kind: str, model: Model, cond: torch.Tensor, steps: int,
     """Run a whole sampler.  cond: (B, 3, H, W).  Returns (x_final, trajectory)
     where trajectory is a list of per-step x̂_0 (B, 1, H, W) or None.
     Path cells are ``x_final > 0``."""
-    sampler = SAMPLERS[kind]
+    sampler = sampler_for(kind, model)
     sched = schedule_for(kind, model, steps).to(cond.device)
     if hasattr(model, "for_steps"):  # a guided planner may guide only runs of enough steps
         model = model.for_steps(steps)

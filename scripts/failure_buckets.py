@@ -30,8 +30,9 @@ if str(ROOT) not in sys.path:  # runs from a checkout without `pip install -e .`
     sys.path.insert(0, str(ROOT))
 
 from genplanner import exported  # noqa: E402
-from genplanner.guidance import guide_entry, guide_min_steps, guided, with_time_shift  # noqa: E402
+from genplanner.guidance import guide_entry, guide_min_steps, guided, with_sampling  # noqa: E402
 from genplanner.metrics import summarize  # noqa: E402
+from genplanner.samplers import FLOW_SAMPLERS, calls_per_run, sampler_for  # noqa: E402
 from training.data import generate_split, table1_config  # noqa: E402
 from training.predict import predict, score  # noqa: E402
 
@@ -77,7 +78,7 @@ def load(spec: str, tmp: Path, guidance: bool = True):
     read from the same revision, unless ``guidance`` is off."""
     pt = _read(spec, tmp, ".pt")
     card = json.loads(_read(spec, tmp, ".json").read_text())
-    module = with_time_shift(exported.load(pt), card)
+    module = with_sampling(exported.load(pt), card)
     entry = guide_entry(card) if guidance else None
     if entry is None:
         return module, {k: v for k, v in card.items() if k != "guidance"}
@@ -99,6 +100,8 @@ def main() -> None:
                     help="bucket edges in A* moves (default 30 45 60)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-guidance", action="store_true", help="plain nets, even where a card names a guide")
+    ap.add_argument("--sampler", choices=["card", *FLOW_SAMPLERS], default="card",
+                    help="flow models: the card's sampler (default) or this one (genplanner.samplers)")
     args = ap.parse_args()
     edges = tuple(sorted(args.edges))
     torch.set_num_threads(args.threads)
@@ -116,6 +119,8 @@ def main() -> None:
                                                failure_table(lengths, np.ones(n, bool), edges)))
     for spec, (module, card) in modules:
         kind = card["kind"]
+        if kind == "flow" and args.sampler != "card":
+            module.flow_sampler = args.sampler
         out = predict(kind, module, arrays, n=n, steps=args.steps, seed=0)
         res = score(arrays, out)
         valid = np.array([r.validity for r in res])
@@ -127,6 +132,8 @@ def main() -> None:
             entry = card["guidance"]
             label = (f" (guided, w = {entry['weight']:g})" if args.steps >= guide_min_steps(entry)
                       else f" (not guided: its guide starts at {guide_min_steps(entry)} steps)")
+        if kind == "flow":
+            label += f" [{sampler_for(kind, module).name}, {calls_per_run(kind, module, args.steps)} planner calls]"
         print(f"{spec}{label}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
               f"LR {row['length_ratio'] or float('nan'):.3f} BR {row['branch_rate']:.2f} %, "
               f"{int((~valid).sum())} invalid")

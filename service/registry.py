@@ -23,7 +23,7 @@ import torch
 
 from genplanner import selfcond
 from genplanner.guidance import Guided, load_planner
-from genplanner.samplers import SAMPLERS, initial_noise, schedule_for
+from genplanner.samplers import SAMPLERS, initial_noise, sampler_for, schedule_for
 
 from .errors import ServiceError
 
@@ -41,7 +41,7 @@ class LoadedModel:
 
     @property
     def sampler(self):
-        return SAMPLERS[self.kind]
+        return sampler_for(self.kind, self.module)  # a flow card may name heun
 
     @property
     def is_default(self) -> bool:

@@ -67,6 +67,14 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--length-power", type=float, default=0.0,
                    help="draw train mazes with probability proportional to (A* path length)^P, "
                         "favouring long routes (0: uniform, the paper's; still Table 1's mazes)")
+    t.add_argument("--onpolicy-fraction", type=float, default=0.0,
+                   help="flow only: share of each batch trained on the states the net's own Euler sampler "
+                        "reaches, toward the shortest route nearest its estimate (training.onpolicy)")
+    t.add_argument("--onpolicy-steps", type=int, default=10,
+                   help="with --onpolicy-fraction: the Euler run those states come from (default 10)")
+    t.add_argument("--onpolicy-loss", choices=["velocity", "x0"], default="velocity",
+                   help="with --onpolicy-fraction: MSE to the velocity (the flow's loss) or to the plan "
+                        "x̂_0 (t² times it: late states do not outweigh the batch)")
     t.add_argument("--n-train", type=int, default=None,
                    help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
@@ -201,6 +209,8 @@ def main(argv: list[str] | None = None) -> int:
                                diff_weighting=args.diff_weighting,
                                couplings=str(args.couplings or ""), couplings_teacher=teacher,
                                t1_fraction=args.t1_fraction, length_power=args.length_power,
+                               onpolicy_fraction=args.onpolicy_fraction, onpolicy_steps=args.onpolicy_steps,
+                               onpolicy_loss=args.onpolicy_loss,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
         except ValueError as e:
             ap.error(str(e))
@@ -267,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.cmd == "reflow":
         import time
-        from genplanner.guidance import with_time_shift
+        from genplanner.guidance import with_sampling
         from genplanner.samplers import time_shift
 
         from .export import sha256
@@ -280,7 +290,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
         cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
         try:  # the teacher samples as it is served: on its card's Euler times
-            teacher = with_time_shift(exported.load(args.teacher), card)
+            teacher = with_sampling(exported.load(args.teacher), card)
         except RuntimeError as e:
             ap.error(f"--teacher: {e}")
         train_split = ensure_dataset(cfg, args.data_dir)["train"]

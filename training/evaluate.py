@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from genplanner.guidance import FULL, card_time_shift, guide_entry, guide_interval, guide_min_steps, load_planner
+from genplanner.guidance import FULL, card_sampler, card_time_shift, guide_entry, guide_interval, guide_min_steps, load_planner
 from genplanner.maze import Maze
 from genplanner.metrics import summarize
 from genplanner.symmetry import from_candidates, to_candidates
@@ -61,9 +61,14 @@ def load_model(store: Path, name: str, guidance: bool = True):
 def guidance_note(card: dict, steps: int | None = None) -> str:
     """' (autoguided, w = 2: ...)' for a guided planner sampled with ``steps``
     steps, else '' (no guide, or a run too short for it: ``min_steps``); then
-    ' (Euler time shift s = ...)' for a card with a time shift (``training.shift``)."""
+    ' (Euler time shift s = ...)' for a card with a time shift (``training.shift``),
+    and ' (Heun sampler: ...)' for a flow card that names heun."""
     shift = card_time_shift(card)
-    return _guide_note(card, steps) + (f" (Euler time shift s = {shift:g})" if shift != 1.0 else "")
+    note = _guide_note(card, steps) + (f" (Euler time shift s = {shift:g})" if shift != 1.0 else "")
+    if card.get("kind") == "flow" and card_sampler(card) == "heun":
+        calls = f"{2 * steps - 1} network calls" if steps else "2 S - 1 network calls for S steps"
+        note += f" (Heun sampler: {calls})"
+    return note
 
 
 def _guide_note(card: dict, steps: int | None) -> str:
@@ -104,6 +109,8 @@ def train_data_note(card: dict) -> str:
         notes.append(f"{train_cfg['t1_fraction']:.0%} of rows at t=1")
     if train_cfg.get("length_power"):
         notes.append(f"mazes drawn ∝ path length^{train_cfg['length_power']:g}")
+    if train_cfg.get("onpolicy_fraction"):
+        notes.append(f"{train_cfg['onpolicy_fraction']:.0%} of rows on the sampler's own states")
     return f" ({'; '.join(notes)})" if notes else ""
 
 

@@ -35,6 +35,7 @@ from genplanner.symmetry import dihedral
 from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
+from .onpolicy import LOSSES as ONPOLICY_LOSSES, onpolicy_loss
 from .predict import conditions, predict, score, targets
 from .reflow import load_couplings
 
@@ -59,6 +60,9 @@ class TrainConfig:
     couplings_teacher: str = ""  # the sha256 of the teacher those couplings must come from ("" = any)
     t1_fraction: float = 0.0  # flow only: share of rows trained at t = 1 (the 1-step sampler's call)
     length_power: float = 0.0  # draw train mazes with probability ∝ (A* path length)^p; 0 = uniform (the paper's)
+    onpolicy_fraction: float = 0.0  # flow only: share of each batch trained on the sampler's own states (training.onpolicy)
+    onpolicy_steps: int = 10  # the Euler run those states come from
+    onpolicy_loss: str = "velocity"  # velocity | x0: the space of the on-policy rows' MSE (training.onpolicy)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -80,6 +84,14 @@ class TrainConfig:
             raise ValueError(f"length_power must be in [0, 4], got {self.length_power}")
         if self.length_power and self.couplings:
             raise ValueError("length_power draws from the Table 1 train split; reflow couplings are another set")
+        if not 0.0 <= self.onpolicy_fraction <= 1.0:
+            raise ValueError(f"onpolicy_fraction must be in [0, 1], got {self.onpolicy_fraction}")
+        if self.onpolicy_fraction and (self.kind != "flow" or self.couplings):
+            raise ValueError("on-policy rows are for --model flow without reflow couplings")
+        if self.onpolicy_loss not in ONPOLICY_LOSSES:
+            raise ValueError(f"onpolicy_loss must be one of {ONPOLICY_LOSSES}, got {self.onpolicy_loss!r}")
+        if not 1 <= self.onpolicy_steps <= 1000:
+            raise ValueError(f"onpolicy_steps must be in 1..1000, got {self.onpolicy_steps}")
 
 
 @dataclass(frozen=True)
@@ -147,6 +159,11 @@ def length_weights(lengths: np.ndarray, power: float) -> torch.Tensor | None:
     if not power:
         return None
     return torch.from_numpy(np.maximum(lengths, 1).astype(np.float64)) ** power
+
+
+def onpolicy_rows(tc: TrainConfig, batch: int) -> int:
+    """How many rows of a batch (the first ones) are on-policy rows."""
+    return int(round(tc.onpolicy_fraction * batch))
 
 
 def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
@@ -366,9 +383,15 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         lr = lr_at(tc, st.step, warmup_from)
         for group in opt.param_groups:
             group["lr"] = lr
+        m = onpolicy_rows(tc, len(x0))
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-            loss = loss_fn(tc.kind, net, x0, cond, g, tc.diff_weighting, x1=x1, t1_fraction=tc.t1_fraction,
-                           self_cond=run.model.self_cond)
+            loss = loss_fn(tc.kind, net, x0[m:], cond[m:], g, tc.diff_weighting,
+                           x1=None if x1 is None else x1[m:], t1_fraction=tc.t1_fraction,
+                           self_cond=run.model.self_cond) if m < len(x0) else 0.0
+            if m:
+                on = onpolicy_loss(net, model, cond[:m], g, steps=tc.onpolicy_steps,
+                                   self_cond=run.model.self_cond, space=tc.onpolicy_loss)
+                loss = (loss * (len(x0) - m) + on * m) / len(x0)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip:

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from genplanner import exported
-from genplanner.guidance import Guided, card_time_shift, load_planner, with_time_shift
+from genplanner.guidance import Guided, card_time_shift, load_planner, with_sampling
 from genplanner.nn.unet import UNet, UNetConfig
 from genplanner.samplers import (check_time_shift, euler_schedule, sample, schedule_for, shift_times,
                                  time_shift)
@@ -100,8 +100,8 @@ def test_card_field():
     with pytest.raises(RuntimeError, match="time_shift"):
         card_time_shift({"name": "f", "kind": "flow", "time_shift": -1})
     net = Net()
-    assert with_time_shift(net, {"kind": "flow"}) is net and time_shift(net) == 1.0
-    assert time_shift(with_time_shift(net, {"kind": "flow", "time_shift": 3})) == 3.0
+    assert with_sampling(net, {"kind": "flow"}) is net and time_shift(net) == 1.0
+    assert time_shift(with_sampling(net, {"kind": "flow", "time_shift": 3})) == 3.0
 
 
 def _export(tmp_path, name, card_extra=None):
