@@ -270,6 +270,10 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         raise ValueError(f"model kind must be one of {KINDS}, got {tc.kind!r}")
     check_size(run.model, run.data.size, run.data.size)
     rank, world = _ddp_setup()
+    if world > 1 and tc.onpolicy_fraction:
+        # two forward passes with gradient in one step (plain rows, on-policy rows) are not
+        # something DistributedDataParallel allows before one backward
+        raise ValueError("--onpolicy-fraction runs in one process only, not under torchrun (DDP)")
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
     bf16 = use_bf16(tc.precision, device)
     if rank == 0:

@@ -177,3 +177,10 @@ def test_sampling_unchanged_by_the_module(mazes):
     with torch.no_grad():
         last = x_t + (0 - t.reshape(-1, 1, 1, 1)) * net(x_t, t, cond)
     torch.testing.assert_close(last, out)
+
+
+def test_an_onpolicy_run_under_ddp_is_refused(tmp_path, monkeypatch):
+    import training.train as tt
+    monkeypatch.setattr(tt, "_ddp_setup", lambda: (0, 2))
+    with pytest.raises(ValueError, match="one process"):
+        train(tiny_run("flow", steps=1, onpolicy_fraction=0.5), tmp_path / "r", tmp_path / "data", progress=False)
