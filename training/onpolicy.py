@@ -23,14 +23,13 @@ flow's own line this is the usual target x_1 - x_0.
 """
 from __future__ import annotations
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 
 from genplanner import selfcond
-from genplanner.astar import astar, belief_costs, route_mask
-from genplanner.maze import Maze
 from genplanner.samplers import euler_schedule, euler_step
+
+from .augment import canonical_paths
 
 
 def rollout(model, cond: torch.Tensor, x1: torch.Tensor, k: int, steps: int):
@@ -53,17 +52,7 @@ def belief_targets(cond: torch.Tensor, belief: torch.Tensor | None) -> torch.Ten
     """(B, 1, H, W) in {-1, 1}: per maze of cond (walls, start, goal), the
     shortest route that best agrees with ``belief`` ((B, 1, H, W) plan
     estimates; None = A*'s own tie-break).  ValueError for a row with no route."""
-    c = cond[:, :selfcond.COND].detach().cpu().numpy() > 0.5
-    bel = None if belief is None else belief.detach().float().cpu().numpy()[:, 0]
-    out = np.empty((c.shape[0], 1) + c.shape[2:], dtype=np.float32)
-    for i, (walls, start, goal) in enumerate(c):
-        maze = Maze.from_masks(walls, start, goal)
-        cost = None if bel is None else belief_costs(bel[i])
-        route = astar(maze.walls, maze.start, maze.goal, cost)
-        if route is None:
-            raise ValueError(f"row {i}: the maze has no start-goal route")
-        out[i, 0] = route_mask(route, maze.shape)
-    return torch.from_numpy(out * 2 - 1).to(cond.device)
+    return canonical_paths(cond, belief)
 
 
 def velocity_target(x_t: torch.Tensor, x0_star: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
