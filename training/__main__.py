@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     x = sub.add_parser("export", help="TorchScript + model card into model_store/")
     x.add_argument("checkpoints", type=Path, nargs="*", help="runs/NAME/last.pt files")
     x.add_argument("--refresh-latency", action="store_true",
-                   help="only re-measure the per-call latency in every card of --store")
+                   help="only re-measure the per-call latency in every card of --store (only --name's with --name)")
     x.add_argument("--store", type=Path, default=Path("model_store"))
     x.add_argument("--name", default=None,
                    help="store name (default KIND-SIZE[-CONDITIONING]; one checkpoint only), e.g. flow-48-reflow")
@@ -228,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "export":
         from .export import export, refresh_latency
         if args.refresh_latency:
-            print("\n".join(refresh_latency(args.store)))
+            print("\n".join(refresh_latency(args.store, [args.name] if args.name else None)))
             return 0
         if args.name and len(args.checkpoints) != 1:
             ap.error("--name exports exactly one checkpoint")

@@ -118,12 +118,19 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
     return out
 
 
-def refresh_latency(store: Path) -> list[str]:
-    """Re-measure latency_ms_per_call in every card of the store (same model
-    file, so sha256 and metrics stay), and the guided planner's where a card
-    names a guide; run it on an otherwise idle machine."""
+def refresh_latency(store: Path, names: list[str] | None = None) -> list[str]:
+    """Re-measure latency_ms_per_call in every card of the store, or only in
+    those of ``names`` (same model file, so sha256 and metrics stay), and the
+    guided planner's where a card names a guide; run it on an otherwise idle
+    machine."""
+    cards = sorted(Path(store).glob("*.json"))
+    if names:
+        missing = sorted(set(names) - {p.stem for p in cards})
+        if missing:
+            raise FileNotFoundError(f"no card in {store} for {', '.join(missing)}")
+        cards = [p for p in cards if p.stem in names]
     lines = []
-    for card_path in sorted(Path(store).glob("*.json")):
+    for card_path in cards:
         card = json.loads(card_path.read_text())
         module = exported.load(card_path.with_suffix(".pt"))
         size = card["grid_size"]

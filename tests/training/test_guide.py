@@ -72,6 +72,12 @@ def test_attach_copies_the_guide_and_measures_the_guided_planner(store):
 
     lines = refresh_latency(store)
     assert any(line.startswith("flow-8:") and "guided" in line for line in lines)
+    others = {p.name: p.read_text() for p in store.glob("*.json") if p.stem != "diff-8"}
+    only = refresh_latency(store, ["diff-8"])  # one card re-measured, the rest left as they are
+    assert len(only) == 1 and only[0].startswith("diff-8:")
+    assert {p.name: p.read_text() for p in store.glob("*.json") if p.stem != "diff-8"} == others
+    with pytest.raises(FileNotFoundError, match="flow-99"):
+        refresh_latency(store, ["flow-99"])
 
     assert remove(store, "flow-8") and not guide.exists()
     assert "guidance" not in json.loads((store / "flow-8.json").read_text())
