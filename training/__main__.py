@@ -228,7 +228,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "export":
         from .export import export, refresh_latency
         if args.refresh_latency:
-            print("\n".join(refresh_latency(args.store, [args.name] if args.name else None)))
+            try:
+                print("\n".join(refresh_latency(args.store, [args.name] if args.name else None)))
+            except FileNotFoundError as e:
+                ap.error(str(e))
             return 0
         if args.name and len(args.checkpoints) != 1:
             ap.error("--name exports exactly one checkpoint")
