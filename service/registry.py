@@ -4,7 +4,9 @@ A card (written by ``training/export.py``) says the kind (flow / diff / cnn),
 the grid size and the sampler's step bounds.  Requests name a kind; the
 registry picks the smallest model of that kind whose grid fits the maze.
 Models trained with a reduced condition (``conditioning != "all"``, the
-ablations) are loaded and may be asked for by name, but are never the default.
+ablations) and one-step students (``one_step`` in the card, trained at t = 1
+only: ``training.onestep``) are loaded and may be asked for by name, but are
+never the default.
 A card that names an autoguidance guide (``model_store/guides/``, see
 ``genplanner.guidance``) is served guided: the loaded module makes both
 network calls, so batching and sampling need nothing else.  The same net
@@ -45,7 +47,8 @@ class LoadedModel:
 
     @property
     def is_default(self) -> bool:
-        return self.card.get("conditioning", "all") == "all" and "unguided_of" not in self.card
+        return (self.card.get("conditioning", "all") == "all" and "unguided_of" not in self.card
+                and not self.card.get("one_step"))
 
     @property
     def max_steps(self) -> int:

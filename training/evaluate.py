@@ -111,6 +111,8 @@ def train_data_note(card: dict) -> str:
         notes.append(f"mazes drawn ∝ path length^{train_cfg['length_power']:g}")
     if train_cfg.get("onpolicy_fraction"):
         notes.append(f"{train_cfg['onpolicy_fraction']:.0%} of rows on the sampler's own states")
+    if train_cfg.get("onestep_fraction"):
+        notes.append(f"{train_cfg['onestep_fraction']:.0%} of rows one-step, self-consistent targets")
     return f" ({'; '.join(notes)})" if notes else ""
 
 
@@ -168,6 +170,7 @@ def evaluate(kind, module, arrays, steps, limit, samples: int = 1, seed: int = 0
 
 
 T4_KINDS = ("flow", "diff")
+ONE_STEP_48 = "flow-48-1step"  # a one-step student of flow-48 (training.onestep), if the store has one
 T4_STEPS = (50, 30, 20, 10, 5, 1)
 
 
@@ -244,6 +247,12 @@ def run_eval(args) -> dict:
                 md.append(_row([kind + (guidance_note(loaded[1], steps) if loaded else ""), str(steps)], row,
                                PAPER_T4[kind][steps]))
                 print(md[-1], flush=True)
+        student = load_model(store, ONE_STEP_48) if "flow" in t4_kinds and 1 in t4_steps else None
+        if student:  # the one-step student (training.onestep) beside the flow's own 1-step row
+            t4["flow-1step-1"] = row = evaluate("flow", student[0], data[48], 1, args.limit)
+            md.append(_row([f"flow, one-step student `{ONE_STEP_48}`" + train_data_note(student[1]), "1"], row,
+                           PAPER_T4["flow"][1]))
+            print(md[-1], flush=True)
         results["tables"]["4"] = t4
 
     verifier_tables = {  # table -> (kind, steps, heading)

@@ -24,7 +24,7 @@ from genplanner.samplers import SAMPLERS
 
 from .data import ensure_dataset
 from .predict import predict, score
-from .train import RunConfig, model_name, prior_cpu_seconds
+from .train import RunConfig, model_name, prior_cpu_seconds, trains_only_t1
 
 TIME_CONVENTION = ("data at t=0, noise at t=1; flow: x_t=(1-t)x0+t*x1, Euler from t=1 to 0; "
                    f"diff: DDPM step i in 0..{diffusion.T - 1} shown as t=(i+1)/T, cosine schedule; "
@@ -83,17 +83,20 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
     tmp_model = store / f".{name}.pt.tmp"
     exported.save(scripted, tmp_model, storage)
     sampler = SAMPLERS[kind]
+    # a net trained at t = 1 only plans in one step, and its card allows no more
+    one_step = trains_only_t1(run.train)
+    default_steps, max_steps = (1, 1) if one_step else (sampler.default_steps, sampler.max_steps)
     ev = ensure_dataset(run.data, data_dir)["eval"]
     loaded = exported.load(tmp_model)  # the card scores the file as every reader will load it
-    outputs = predict(kind, loaded, ev, n=eval_mazes, steps=sampler.default_steps)
+    outputs = predict(kind, loaded, ev, n=eval_mazes, steps=default_steps)
     metrics = summarize(score(ev, outputs))
     card = {
         "name": name,
         "kind": kind,
         "grid_size": size,
         "sampler": sampler.name,
-        "default_steps": sampler.default_steps,
-        "max_steps": sampler.max_steps,
+        "default_steps": default_steps,
+        "max_steps": max_steps,
         "time_convention": TIME_CONVENTION,
         "conditioning": run.model.conditioning,
         "parameters": count_params(model),
@@ -103,10 +106,11 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
                      "cpu_hours": round(prior_cpu_seconds(sd) / 3600, 3),
                      "threads": training_threads(sd), "history": sd["history"]},
         "data_seed": run.data.seed,
-        "eval": dict(metrics, steps=sampler.default_steps, split="eval", seed=0),
+        "eval": dict(metrics, steps=default_steps, split="eval", seed=0),
         "latency_ms_per_call": {"batch_1": round(call_latency_ms(loaded, size, 1), 2),
                                 "batch_64": round(call_latency_ms(loaded, size, 64), 2),
                                 "threads": torch.get_num_threads()},
+        **({"one_step": True} if one_step else {}),
         "sha256": sha256(tmp_model),
         "torch_version": torch.__version__,
         "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

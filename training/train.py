@@ -35,6 +35,7 @@ from genplanner.symmetry import dihedral
 from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
+from .onestep import onestep_loss
 from .onpolicy import LOSSES as ONPOLICY_LOSSES, onpolicy_loss
 from .predict import conditions, predict, score, targets
 from .reflow import load_couplings
@@ -63,6 +64,7 @@ class TrainConfig:
     onpolicy_fraction: float = 0.0  # flow only: share of each batch trained on the sampler's own states (training.onpolicy)
     onpolicy_steps: int = 10  # the Euler run those states come from
     onpolicy_loss: str = "velocity"  # velocity | x0: the space of the on-policy rows' MSE (training.onpolicy)
+    onestep_fraction: float = 0.0  # flow only: share of rows at t = 1 toward the route the net's own estimate favours (training.onestep)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -88,6 +90,13 @@ class TrainConfig:
             raise ValueError(f"onpolicy_fraction must be in [0, 1], got {self.onpolicy_fraction}")
         if self.onpolicy_fraction and (self.kind != "flow" or self.couplings):
             raise ValueError("on-policy rows are for --model flow without reflow couplings")
+        if not 0.0 <= self.onestep_fraction <= 1.0:
+            raise ValueError(f"onestep_fraction must be in [0, 1], got {self.onestep_fraction}")
+        if self.onestep_fraction and (self.kind != "flow" or self.couplings):
+            raise ValueError("one-step rows are for --model flow without reflow couplings")
+        if self.onpolicy_fraction + self.onestep_fraction > 1.0:
+            raise ValueError("onpolicy_fraction + onestep_fraction must be at most 1, got "
+                             f"{self.onpolicy_fraction} + {self.onestep_fraction}")
         if self.onpolicy_loss not in ONPOLICY_LOSSES:
             raise ValueError(f"onpolicy_loss must be one of {ONPOLICY_LOSSES}, got {self.onpolicy_loss!r}")
         if not 1 <= self.onpolicy_steps <= 1000:
@@ -164,6 +173,18 @@ def length_weights(lengths: np.ndarray, power: float) -> torch.Tensor | None:
 def onpolicy_rows(tc: TrainConfig, batch: int) -> int:
     """How many rows of a batch (the first ones) are on-policy rows."""
     return int(round(tc.onpolicy_fraction * batch))
+
+
+def trains_only_t1(tc: TrainConfig) -> bool:
+    """True for a flow run whose every row is at t = 1: a one-step net (its calls
+    at any other t are its parent's, not trained here; training.export)."""
+    return tc.kind == "flow" and not tc.onpolicy_fraction and (tc.onestep_fraction == 1.0 or tc.t1_fraction == 1.0)
+
+
+def onestep_rows(tc: TrainConfig, batch: int) -> int:
+    """How many rows of a batch (the ones after the on-policy rows) are
+    self-consistent one-step rows (training.onestep)."""
+    return min(int(round(tc.onestep_fraction * batch)), batch - onpolicy_rows(tc, batch))
 
 
 def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
@@ -274,6 +295,8 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         # two forward passes with gradient in one step (plain rows, on-policy rows) are not
         # something DistributedDataParallel allows before one backward
         raise ValueError("--onpolicy-fraction runs in one process only, not under torchrun (DDP)")
+    if world > 1 and tc.onestep_fraction and tc.onestep_fraction < 1.0:
+        raise ValueError("--onestep-fraction below 1 runs in one process only, not under torchrun (DDP)")
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
     bf16 = use_bf16(tc.precision, device)
     if rank == 0:
@@ -388,14 +411,19 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         for group in opt.param_groups:
             group["lr"] = lr
         m = onpolicy_rows(tc, len(x0))
+        o = m + onestep_rows(tc, len(x0))
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-            loss = loss_fn(tc.kind, net, x0[m:], cond[m:], g, tc.diff_weighting,
-                           x1=None if x1 is None else x1[m:], t1_fraction=tc.t1_fraction,
-                           self_cond=run.model.self_cond) if m < len(x0) else 0.0
-            if m:
-                on = onpolicy_loss(net, model, cond[:m], g, steps=tc.onpolicy_steps,
-                                   self_cond=run.model.self_cond, space=tc.onpolicy_loss)
-                loss = (loss * (len(x0) - m) + on * m) / len(x0)
+            loss = loss_fn(tc.kind, net, x0[o:], cond[o:], g, tc.diff_weighting,
+                           x1=None if x1 is None else x1[o:], t1_fraction=tc.t1_fraction,
+                           self_cond=run.model.self_cond) if o < len(x0) else 0.0
+            if o:  # the batch's mean over its plain, on-policy and one-step rows
+                total = loss * (len(x0) - o)
+                if m:
+                    total = total + onpolicy_loss(net, model, cond[:m], g, steps=tc.onpolicy_steps,
+                                                  self_cond=run.model.self_cond, space=tc.onpolicy_loss) * m
+                if o > m:
+                    total = total + onestep_loss(net, cond[m:o], g, self_cond=run.model.self_cond) * (o - m)
+                loss = total / len(x0)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip:

@@ -40,7 +40,12 @@ def test_card_matches_the_model(name, registry):
     card = json.loads((STORE / f"{name}.json").read_text())
     kind, size = name.split("-")[:2]
     assert (m.kind, m.grid_size) == (kind, int(size))
-    assert card["conditioning"] == (name.split("-", 2)[2] if name.count("-") == 2 else "all")
+    suffix = name.split("-", 2)[2] if name.count("-") == 2 else None
+    if card.get("one_step"):  # a one-step student (training.onestep): KIND-SIZE-1step, one step only
+        assert suffix == "1step" and card["conditioning"] == "all" and not m.is_default
+        assert card["default_steps"] == card["max_steps"] == m.max_steps == 1 and card["eval"]["steps"] == 1
+    else:
+        assert card["conditioning"] == (suffix or "all")
     assert (STORE / f"{name}.pt").stat().st_size < 50 * 2**20
     planner = m.module.good if card.get("guidance") else m.module
     assert card["parameters"] == sum(p.numel() for p in planner.parameters())

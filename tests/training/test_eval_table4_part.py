@@ -68,3 +68,16 @@ def test_kinds_and_steps_outside_table_4_are_refused(store, tmp_path):
         with pytest.raises(SystemExit):
             main(["eval", "--tables", "4", "--store", str(store), "--out", str(tmp_path), *bad])
     assert not list(tmp_path.glob("tables_*"))
+
+
+def test_a_one_step_student_gets_its_own_1_step_row(tmp_path, small_48):
+    root = tmp_path
+    train(tiny_run("flow", steps=2, onestep_fraction=1.0), root / "run", root / "data", progress=False)
+    export(root / "run" / "last.pt", root / "store", root / "data", name="flow-48-1step", eval_mazes=2)
+    res = evaluate.run_eval(_args(root / "store", tmp_path, kinds=["flow"], steps=[10, 1]))
+    assert res["tables"]["4"]["flow-1step-1"]["n"] == 3 and res["tables"]["4"]["flow-1step-1"]["steps"] == 1
+    assert res["tables"]["4"]["flow-10"] is None  # no flow-48 here: the student is not used for it
+    md = (tmp_path / "tables_4_size48_flow_steps10-1.md").read_text()
+    assert "one-step student `flow-48-1step`" in md and "one-step, self-consistent targets" in md
+    res = evaluate.run_eval(_args(root / "store", tmp_path, kinds=["flow"], steps=[10]))
+    assert "flow-1step-1" not in res["tables"]["4"]  # only where the 1-step row is asked for

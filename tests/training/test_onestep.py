@@ -1,0 +1,146 @@
+"""Self-consistent one-step rows (training.onestep): the t = 1 call is scored
+against the shortest route its own estimate favours, not A*'s tie-break, and
+the training loop's --onestep-fraction."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from genplanner.astar import astar, route_mask
+from genplanner.nn.unet import UNet, UNetConfig
+from training.data import ensure_dataset
+from training.evaluate import train_data_note
+from training.onestep import onestep_loss
+from training.predict import conditions
+from training.train import TrainConfig, onestep_rows, onpolicy_rows, train, trains_only_t1
+from tiny_run import TINY_DATA, tiny_run
+
+# an open 4x4 room from corner to corner: twenty shortest routes
+ROOM = torch.zeros(1, 3, 4, 4)
+ROOM[0, 1, 0, 0] = ROOM[0, 2, 3, 3] = 1
+ALONG_BOTTOM = [(0, 0), (1, 0), (2, 0), (3, 0), (3, 1), (3, 2), (3, 3)]  # A*'s own tie-break
+ALONG_TOP = [(0, 0), (0, 1), (0, 2), (0, 3), (1, 3), (2, 3), (3, 3)]
+
+
+def _mask(route):
+    return torch.from_numpy(route_mask(route, (4, 4)).astype(np.float32) * 2 - 1)[None, None]
+
+
+class Fixed(torch.nn.Module):
+    """A 'net' whose one-step plan x̂_0 = x_1 - v is always ``plan``."""
+    self_cond = False
+
+    def __init__(self, plan):
+        super().__init__()
+        self.plan = plan
+
+    def forward(self, x, t, cond):
+        assert torch.all(t == 1) and cond.shape[1] == 3
+        return x - self.plan
+
+
+def test_a_net_committed_to_any_shortest_route_has_no_loss():
+    assert astar(np.zeros((4, 4), bool), (0, 0), (3, 3)) == ALONG_BOTTOM
+    net = Fixed(_mask(ALONG_TOP))
+    assert float(onestep_loss(net, ROOM, torch.Generator().manual_seed(0))) < 1e-10
+    # scored against A*'s own route instead, the same plan would be 10 cells of 16 wrong
+    wrong = float(torch.nn.functional.mse_loss(_mask(ALONG_TOP), _mask(ALONG_BOTTOM)))
+    assert wrong == pytest.approx(10 * 4 / 16)
+
+
+def test_a_hedging_net_is_taught_the_route_it_leans_to():
+    # between two routes, a little nearer the top one: the target is the top route, not A*'s
+    lean = 0.55 * (_mask(ALONG_TOP) + 1) / 2 + 0.45 * (_mask(ALONG_BOTTOM) + 1) / 2
+    plan = lean * 2 - 1
+    loss = float(onestep_loss(Fixed(plan), ROOM, torch.Generator().manual_seed(0)))
+    assert loss == pytest.approx(float(torch.nn.functional.mse_loss(plan, _mask(ALONG_TOP))), rel=1e-5)
+
+
+@pytest.mark.parametrize("self_cond", [False, True])
+def test_the_loss_trains_a_real_net(tmp_path, self_cond):
+    d = ensure_dataset(TINY_DATA, tmp_path, workers=1)["train"]
+    torch.manual_seed(0)
+    net = UNet(UNetConfig(base_channels=8, channel_mults=(1, 2), res_blocks=1, attn_levels=(), self_cond=self_cond))
+    loss = onestep_loss(net, conditions(d, slice(0, 4)), torch.Generator().manual_seed(1))
+    assert torch.isfinite(loss) and loss.requires_grad
+    loss.backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
+    with pytest.raises(ValueError):
+        onestep_loss(net, torch.zeros(2, 4, 8, 8), torch.Generator())
+
+
+def test_config_checks_and_rows():
+    tc = TrainConfig(kind="flow", onpolicy_fraction=0.5, onestep_fraction=0.25, batch_size=32)
+    assert (onpolicy_rows(tc, 32), onestep_rows(tc, 32)) == (16, 8)
+    assert onestep_rows(TrainConfig(kind="flow"), 32) == 0
+    assert onestep_rows(TrainConfig(kind="flow", onestep_fraction=1.0), 32) == 32
+    for bad in (dict(kind="diff", onestep_fraction=0.5), dict(kind="flow", onestep_fraction=-0.1),
+                dict(kind="flow", onestep_fraction=0.5, couplings="x.npz"),
+                dict(kind="flow", onestep_fraction=0.6, onpolicy_fraction=0.5)):
+        with pytest.raises(ValueError):
+            TrainConfig(**bad)
+
+
+def test_a_onestep_run_trains_records_itself_and_differs(tmp_path):
+    data_dir = tmp_path / "data"
+    ensure_dataset(TINY_DATA, data_dir, workers=1)
+    one = train(tiny_run("flow", steps=3, onestep_fraction=0.5), tmp_path / "one", data_dir, progress=False)
+    off = train(tiny_run("flow", steps=3), tmp_path / "off", data_dir, progress=False)
+    saved = torch.load(tmp_path / "one" / "last.pt", weights_only=True)
+    assert saved["config"]["train"]["onestep_fraction"] == 0.5
+    a, b = one.model.state_dict(), off.model.state_dict()
+    assert any(not torch.equal(a[k], b[k]) for k in a)
+    assert "one-step" in train_data_note({"config": {"data": saved["config"]["data"], "train": saved["config"]["train"]}})
+    # all three kinds of rows in one batch, and every row one-step
+    mixed = train(tiny_run("flow", steps=2, onpolicy_fraction=0.5, onestep_fraction=0.25, onpolicy_steps=3),
+                  tmp_path / "mixed", data_dir, progress=False)
+    allone = train(tiny_run("flow", steps=2, onestep_fraction=1.0), tmp_path / "all", data_dir, progress=False)
+    assert mixed.step == 2 and allone.step == 2
+
+
+def test_a_mixed_onestep_run_under_ddp_is_refused(tmp_path, monkeypatch):
+    import training.train as tt
+    monkeypatch.setattr(tt, "_ddp_setup", lambda: (0, 2))
+    with pytest.raises(ValueError, match="one process"):
+        train(tiny_run("flow", steps=1, onestep_fraction=0.5), tmp_path / "r", tmp_path / "data", progress=False)
+
+
+def test_trains_only_t1():
+    assert trains_only_t1(TrainConfig(kind="flow", onestep_fraction=1.0))
+    assert trains_only_t1(TrainConfig(kind="flow", t1_fraction=1.0))
+    assert trains_only_t1(TrainConfig(kind="flow", onestep_fraction=0.5, t1_fraction=1.0))
+    for not_only in (dict(), dict(onestep_fraction=0.5), dict(t1_fraction=0.5),
+                     dict(onestep_fraction=0.5, onpolicy_fraction=0.5), dict(t1_fraction=1.0, onpolicy_fraction=0.5)):
+        assert not trains_only_t1(TrainConfig(kind="flow", **not_only))
+
+
+def test_a_one_step_net_exports_as_one_and_is_served_by_name_only(tmp_path):
+    from service.errors import ServiceError
+    from service.planner import Planner
+    from service.registry import Registry
+    from genplanner import codec
+    from training.export import export
+
+    data_dir = tmp_path / "data"
+    ensure_dataset(TINY_DATA, data_dir, workers=1)
+    train(tiny_run("flow", steps=2, onestep_fraction=1.0), tmp_path / "one", data_dir, progress=False)
+    train(tiny_run("flow", steps=2), tmp_path / "plain", data_dir, progress=False)
+    store = tmp_path / "store"
+    export(tmp_path / "plain" / "last.pt", store, data_dir, name="flow-8", eval_mazes=2)
+    export(tmp_path / "one" / "last.pt", store, data_dir, name="flow-8-1step", eval_mazes=2)
+    card = Registry.load(store).models["flow-8-1step"].card
+    assert card["one_step"] is True and card["default_steps"] == card["max_steps"] == 1
+    assert card["eval"]["steps"] == 1
+    plain = Registry.load(store).models["flow-8"].card
+    assert "one_step" not in plain and plain["default_steps"] == 10
+    reg = Registry.load(store)
+    assert reg.choose("flow", 8, 8).name == "flow-8"  # never the default
+    assert reg.models["flow-8-1step"].public_card()["default"] is False
+    planner = Planner(reg, batcher=None, max_steps=50, max_samples=8)
+    maze = codec.parse_grid(["S..#", ".#..", "..#G"])
+    job = planner.prepare(maze, model="flow-8-1step")
+    assert job.model.name == "flow-8-1step" and job.steps == 1
+    with pytest.raises(ServiceError) as err:
+        planner.prepare(maze, model="flow-8-1step", steps=2)
+    assert err.value.status == 422 and "1..1" in str(err.value)
