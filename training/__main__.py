@@ -1,4 +1,4 @@
-"""``python -m training {data,train,reflow,eval,export,guide,shift,curves} ...`` — see README."""
+"""``python -m training {data,train,reflow,eval,export,soup,guide,shift,curves} ...`` — see README."""
 from __future__ import annotations
 
 import argparse
@@ -142,6 +142,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="dtype the weights are stored in (loaded back as float32; genplanner.exported)")
     _common(x)
 
+    sp = sub.add_parser("soup", help="average the EMA weights of several nets into one run checkpoint (training.soup)")
+    sp.add_argument("sources", type=Path, nargs="+",
+                    help="run checkpoints (runs/NAME/last.pt) or exported models (card beside them), one architecture")
+    sp.add_argument("--out", type=Path, required=True, help="the soup's checkpoint, e.g. runs/soup/last.pt")
+
     gd = sub.add_parser("guide", help="give an exported planner an autoguidance guide (training.guide)")
     gd.add_argument("name", help="the planner in --store, e.g. flow-48")
     gd.add_argument("--guide", type=Path, default=None,
@@ -244,6 +249,15 @@ def main(argv: list[str] | None = None) -> int:
             card = json.loads(out.with_suffix(".json").read_text())
             print(f"{out}: validity {card['eval']['validity']:.1f}% single-path {card['eval']['single_path']:.1f}% "
                   f"({card['eval']['n']} mazes, {card['default_steps']} steps)")
+        return 0
+
+    if args.cmd == "soup":
+        from .soup import write_soup
+        try:
+            sd = write_soup(args.sources, args.out)
+        except (ValueError, FileNotFoundError) as e:
+            ap.error(str(e))
+        print(f"{args.out}: mean of {len(args.sources)} nets, {sd['cpu_seconds'] / 3600:.2f} CPU-h in all")
         return 0
 
     if args.cmd == "guide":

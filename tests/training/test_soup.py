@@ -1,0 +1,87 @@
+"""Weight soups (training.soup): the mean of sibling nets, their compute counted
+once, exported and trained on like any run checkpoint."""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+import torch
+
+from tiny_run import tiny_run
+from training.__main__ import main
+from training.export import export
+from training.soup import soup, write_soup
+from training.train import train
+
+
+@pytest.fixture(scope="module")
+def family(tmp_path_factory):
+    """A parent and two children fine-tuned from it with different seeds."""
+    root = tmp_path_factory.mktemp("soup")
+    data_dir = root / "data"
+    train(tiny_run("flow", steps=3), root / "parent", data_dir, progress=False)
+    parent = root / "parent" / "last.pt"
+    kids = []
+    for seed in (1, 2):
+        train(tiny_run("flow", steps=2, seed=seed), root / f"kid{seed}", data_dir, init=parent, progress=False)
+        kids.append(root / f"kid{seed}" / "last.pt")
+    return root, data_dir, parent, kids
+
+
+def _load(p):
+    return torch.load(p, map_location="cpu", weights_only=True)
+
+
+def test_soup_is_the_mean_and_counts_shared_compute_once(family):
+    _, _, parent, kids = family
+    sd = soup([parent, *kids])
+    srcs = [_load(p) for p in (parent, *kids)]
+    for k, v in sd["ema"].items():
+        if v.is_floating_point():
+            want = sum(s["ema"][k].double() for s in srcs) / 3
+            assert torch.allclose(v.double(), want, atol=1e-6), k
+    assert not torch.equal(srcs[1]["ema"]["stem.weight"], srcs[2]["ema"]["stem.weight"])  # the kids differ
+    p, a, b = (s["cpu_seconds"] for s in srcs)
+    assert a > p and b > p
+    assert sd["cpu_seconds"] == pytest.approx(a + b - p, rel=1e-6)  # the parent is paid for once
+    assert sd["history"][-1]["soup_of"] == [str(x) for x in (parent, *kids)]
+    assert [m["source"] for m in sd["soup"]] == [str(x) for x in (parent, *kids)]
+    assert "opt" not in sd
+
+
+def test_soup_exports_with_its_sources_on_the_card_and_trains_on(family, tmp_path):
+    root, data_dir, parent, kids = family
+    out = tmp_path / "soup" / "last.pt"
+    assert main(["soup", str(kids[0]), str(kids[1]), "--out", str(out)]) == 0
+    store = export(out, tmp_path / "store", data_dir, name="flow-8-soup", eval_mazes=4)
+    card = json.loads(store.with_suffix(".json").read_text())
+    assert [m["source"] for m in card["training"]["soup"]] == [str(k) for k in kids]
+    a, b, p = (_load(x)["cpu_seconds"] for x in (*kids, parent))
+    assert card["training"]["cpu_hours"] == pytest.approx((a + b - p) / 3600, abs=1e-3)
+    # an exported soup is a source too, and a parent for more training
+    again = soup([store, kids[0]])
+    assert set(again["ema"]) == set(_load(out)["ema"])
+    st = train(tiny_run("flow", steps=1, seed=3), tmp_path / "child", data_dir, init=out, progress=False)
+    hist = _load(tmp_path / "child" / "last.pt")["history"]
+    rows = [r for r in hist if "soup_of" in r or "init_from" in r]
+    assert "soup_of" in rows[-2] and rows[-1]["init_from"] == str(out)
+    assert st.cpu_seconds > card["training"]["cpu_hours"] * 3600  # the soup's compute carries on
+
+
+def test_soup_refuses_other_architectures_and_single_sources(family, tmp_path):
+    root, data_dir, parent, kids = family
+    with pytest.raises(ValueError, match="at least two"):
+        soup([kids[0]])
+    other = tiny_run("flow", steps=1)
+    other = replace(other, model=replace(other.model, base_channels=4))
+    train(other, tmp_path / "other", data_dir, progress=False)
+    with pytest.raises(ValueError, match="model config differs"):
+        soup([kids[0], tmp_path / "other" / "last.pt"])
+    junk = tmp_path / "junk.pt"
+    torch.save({"x": 1}, junk)
+    with pytest.raises(ValueError, match="neither a run checkpoint"):
+        soup([kids[0], junk])
+    with pytest.raises(SystemExit):  # the CLI turns it into a usage error
+        main(["soup", str(kids[0]), str(junk), "--out", str(tmp_path / "s.pt")])
+    assert write_soup([kids[0], kids[1]], tmp_path / "w" / "last.pt")["step"] >= 1

@@ -1,0 +1,125 @@
+"""Weight soups: the uniform average of several nets' EMA weights, as a run
+checkpoint that ``export`` and ``train --init`` read like any other.
+
+Nets fine-tuned from one parent stay in one basin of the loss, so their mean is
+a net too, and often a better one than each (Wortsman et al., "Model soups",
+2022).  The sources must share the model config, the kind and the grid size;
+the soup keeps the first source's config.
+
+Compute is counted once: sources that share a lineage (the longest common
+prefix of their training histories, or a source the others trained on from)
+pay for that lineage once, and each adds only what it spent after it.  The checkpoint records every source under
+``soup``, and its history ends with a row naming them.
+"""
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from .train import RunConfig, load_weights_from_store, prior_cpu_seconds
+
+
+def _load(src: Path) -> dict:
+    """weights, config, history, step, wall and CPU seconds of a run checkpoint
+    or an exported model (its card beside it)."""
+    src = Path(src)
+    card_path = src.with_suffix(".json")
+    if card_path.exists() and _is_torchscript(src):
+        weights, card = load_weights_from_store(src)
+        tr = card["training"]
+        return {"weights": weights, "config": card["config"], "history": tr.get("history", []),
+                "step": tr["steps"], "seconds": tr["seconds"], "cpu_seconds": prior_cpu_seconds(card),
+                "threads": tr.get("threads")}
+    sd = torch.load(src, map_location="cpu", weights_only=True)
+    if not isinstance(sd, dict) or "ema" not in sd or "config" not in sd:
+        raise ValueError(f"{src} is neither a run checkpoint (last.pt) nor an exported model with its card")
+    return {"weights": sd["ema"], "config": sd["config"], "history": sd.get("history", []),
+            "step": sd["step"], "seconds": sd["train_seconds"], "cpu_seconds": prior_cpu_seconds(sd),
+            "threads": sd.get("threads")}
+
+
+def _is_torchscript(src: Path) -> bool:
+    """An exported model (a TorchScript archive holds its code; a torch.save'd
+    checkpoint does not)."""
+    try:
+        with zipfile.ZipFile(src) as z:
+            return any("/code/" in n for n in z.namelist())
+    except (zipfile.BadZipFile, OSError):
+        return False
+
+
+def _common_prefix(histories: list[list[dict]]) -> list[dict]:
+    prefix = []
+    for rows in zip(*histories):
+        if any(json.dumps(r, sort_keys=True) != json.dumps(rows[0], sort_keys=True) for r in rows[1:]):
+            break
+        prefix.append(rows[0])
+    return prefix
+
+
+def _shared(prefix: list[dict], key: str) -> float:
+    """The cost (``cpu_seconds`` or ``seconds``) recorded last in the shared lineage."""
+    for row in reversed(prefix):
+        if key in row:
+            return float(row[key])
+    return 0.0
+
+
+def soup(sources: list[Path]) -> dict:
+    """A run checkpoint whose ``ema`` (and ``model``) is the mean of the
+    sources' EMA weights; it has no optimizer state (``train --init`` starts a
+    fresh one, as from any parent)."""
+    if len(sources) < 2:
+        raise ValueError("a soup needs at least two sources")
+    parts = [_load(s) for s in sources]
+    first = parts[0]
+    runs = [asdict(RunConfig.from_dict(p["config"])) for p in parts]  # one spelling (tuples, defaults) for all
+    for src, run, p in zip(sources[1:], runs[1:], parts[1:]):
+        for section, fields in (("model", None), ("data", ("size",)), ("train", ("kind",))):
+            a, b = runs[0][section], run[section]
+            if fields is None and a != b or fields and any(a[f] != b[f] for f in fields):
+                raise ValueError(f"{src}: its {section} config differs from {sources[0]}'s; only nets of one "
+                                 f"architecture, kind and grid size can be averaged")
+        if set(p["weights"]) != set(first["weights"]):
+            raise ValueError(f"{src}: its weights have other names than {sources[0]}'s")
+    weights = {}
+    for k, v in first["weights"].items():
+        if any(p["weights"][k].shape != v.shape for p in parts):
+            raise ValueError(f"weight {k}: shapes differ between sources")
+        if v.is_floating_point():
+            weights[k] = (sum(p["weights"][k].double() for p in parts) / len(parts)).to(torch.float32)
+        else:
+            weights[k] = v.clone()
+    prefix = _common_prefix([p["history"] for p in parts])
+    # a source whose whole history is the shared lineage is the others' ancestor
+    # (they trained on from it): the lineage costs what it cost
+    ancestors = [p for p in parts if len(p["history"]) == len(prefix)]
+    totals = {}
+    for key in ("cpu_seconds", "seconds"):
+        shared = max([_shared(prefix, key)] + [p[key] for p in ancestors])
+        totals[key] = shared + sum(max(0.0, p[key] - shared) for p in parts)
+    members = [{"source": str(s), "step": p["step"], "cpu_seconds": round(p["cpu_seconds"], 1)}
+               for s, p in zip(sources, parts)]
+    history = prefix + [{"soup_of": [str(s) for s in sources], "seconds": round(totals["seconds"], 1),
+                         "cpu_seconds": round(totals["cpu_seconds"], 1)}]
+    return {"config": first["config"], "model": weights, "ema": {k: v.clone() for k, v in weights.items()},
+            "step": max(p["step"] for p in parts), "train_seconds": totals["seconds"],
+            "cpu_seconds": totals["cpu_seconds"], "threads": first["threads"], "history": history, "warmup_from": 0,
+            "soup": members}
+
+
+def write_soup(sources: list[Path], out: Path) -> dict:
+    sd = soup(sources)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".pt.tmp")
+    torch.save(sd, tmp)
+    tmp.replace(out)
+    return sd
+
+
+__all__ = ["soup", "write_soup"]
