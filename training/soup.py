@@ -100,7 +100,8 @@ def soup(sources: list[Path]) -> dict:
     ancestors = [p for p in parts if len(p["history"]) == len(prefix)]
     totals = {}
     for key in ("cpu_seconds", "seconds"):
-        shared = max([_shared(prefix, key)] + [p[key] for p in ancestors])
+        # (its own count is exact; the history rows are rounded to 0.1 s)
+        shared = max(p[key] for p in ancestors) if ancestors else _shared(prefix, key)
         totals[key] = shared + sum(max(0.0, p[key] - shared) for p in parts)
     members = [{"source": str(s), "step": p["step"], "cpu_seconds": round(p["cpu_seconds"], 1)}
                for s, p in zip(sources, parts)]
