@@ -8,54 +8,24 @@ the soup keeps the first source's config.
 
 Compute is counted once: sources that share a lineage (the longest common
 prefix of their training histories, or a source the others trained on from)
-pay for that lineage once, and each adds only what it spent after it.  The checkpoint records every source under
-``soup``, and its history ends with a row naming them.
+pay for that lineage once, and each adds only what it spent after it.  The
+checkpoint records every source under ``soup``, and its history ends with a row
+naming them.
 """
 from __future__ import annotations
 
-import json
-import zipfile
 from dataclasses import asdict
 from pathlib import Path
 
 import torch
 
-from .train import RunConfig, load_weights_from_store, prior_cpu_seconds
-
-
-def _load(src: Path) -> dict:
-    """weights, config, history, step, wall and CPU seconds of a run checkpoint
-    or an exported model (its card beside it)."""
-    src = Path(src)
-    card_path = src.with_suffix(".json")
-    if card_path.exists() and _is_torchscript(src):
-        weights, card = load_weights_from_store(src)
-        tr = card["training"]
-        return {"weights": weights, "config": card["config"], "history": tr.get("history", []),
-                "step": tr["steps"], "seconds": tr["seconds"], "cpu_seconds": prior_cpu_seconds(card),
-                "threads": tr.get("threads")}
-    sd = torch.load(src, map_location="cpu", weights_only=True)
-    if not isinstance(sd, dict) or "ema" not in sd or "config" not in sd:
-        raise ValueError(f"{src} is neither a run checkpoint (last.pt) nor an exported model with its card")
-    return {"weights": sd["ema"], "config": sd["config"], "history": sd.get("history", []),
-            "step": sd["step"], "seconds": sd["train_seconds"], "cpu_seconds": prior_cpu_seconds(sd),
-            "threads": sd.get("threads")}
-
-
-def _is_torchscript(src: Path) -> bool:
-    """An exported model (a TorchScript archive holds its code; a torch.save'd
-    checkpoint does not)."""
-    try:
-        with zipfile.ZipFile(src) as z:
-            return any("/code/" in n for n in z.namelist())
-    except (zipfile.BadZipFile, OSError):
-        return False
+from .train import RunConfig, load_parent
 
 
 def _common_prefix(histories: list[list[dict]]) -> list[dict]:
     prefix = []
     for rows in zip(*histories):
-        if any(json.dumps(r, sort_keys=True) != json.dumps(rows[0], sort_keys=True) for r in rows[1:]):
+        if any(r != rows[0] for r in rows[1:]):
             break
         prefix.append(rows[0])
     return prefix
@@ -70,12 +40,12 @@ def _shared(prefix: list[dict], key: str) -> float:
 
 
 def soup(sources: list[Path]) -> dict:
-    """A run checkpoint whose ``ema`` (and ``model``) is the mean of the
-    sources' EMA weights; it has no optimizer state (``train --init`` starts a
-    fresh one, as from any parent)."""
+    """A run checkpoint whose ``ema`` is the mean of the sources' EMA weights;
+    it has no optimizer state or raw net, so it is a parent (``train --init``,
+    ``export``), not a run to ``--resume``."""
     if len(sources) < 2:
         raise ValueError("a soup needs at least two sources")
-    parts = [_load(s) for s in sources]
+    parts = [load_parent(s) for s in sources]
     first = parts[0]
     runs = [asdict(RunConfig.from_dict(p["config"])) for p in parts]  # one spelling (tuples, defaults) for all
     for src, run, p in zip(sources[1:], runs[1:], parts[1:]):
@@ -107,7 +77,7 @@ def soup(sources: list[Path]) -> dict:
                for s, p in zip(sources, parts)]
     history = prefix + [{"soup_of": [str(s) for s in sources], "seconds": round(totals["seconds"], 1),
                          "cpu_seconds": round(totals["cpu_seconds"], 1)}]
-    return {"config": first["config"], "model": weights, "ema": {k: v.clone() for k, v in weights.items()},
+    return {"config": first["config"], "ema": weights,
             "step": max(p["step"] for p in parts), "train_seconds": totals["seconds"],
             "cpu_seconds": totals["cpu_seconds"], "threads": first["threads"], "history": history, "warmup_from": 0,
             "soup": members}

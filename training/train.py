@@ -232,6 +232,26 @@ def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
     return {k: v for k, v in weights.items() if k != "cond_keep"}, card
 
 
+def load_parent(src: Path, map_location="cpu") -> dict:
+    """What a net trained on from (``train --init``) or averaged (``training.soup``)
+    takes of a run checkpoint or an exported model (``.pt`` with its card beside
+    it): its EMA ``weights``, ``config``, ``history``, ``step``, wall ``seconds``,
+    ``cpu_seconds`` and ``threads``."""
+    src = Path(src)
+    if src.suffix == ".pt" and src.with_suffix(".json").exists():
+        weights, card = load_weights_from_store(src)
+        tr = card["training"]
+        return {"weights": weights, "config": card["config"], "history": tr.get("history", []),
+                "step": tr["steps"], "seconds": tr["seconds"], "cpu_seconds": prior_cpu_seconds(card),
+                "threads": tr.get("threads")}
+    sd = torch.load(src, map_location=map_location, weights_only=True)
+    if not isinstance(sd, dict) or "ema" not in sd or "config" not in sd:
+        raise ValueError(f"{src} is neither a run checkpoint (last.pt) nor an exported model with its card")
+    return {"weights": sd["ema"], "config": sd["config"], "history": sd.get("history", []),
+            "step": sd["step"], "seconds": sd["train_seconds"], "cpu_seconds": prior_cpu_seconds(sd),
+            "threads": sd.get("threads")}
+
+
 SHAPE_FIELDS = ("base_channels", "res_blocks", "attn_levels", "self_cond")  # the model fields the train CLI can override
 
 
@@ -347,16 +367,9 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
             print(f"warm restart from {store_file} at step {st.step} (fresh optimizer)")
     elif init is not None:
         src = Path(init)
-        if src.suffix == ".pt" and src.with_suffix(".json").exists():
-            weights, card = load_weights_from_store(src)
-            prior, parent_cfg = card["training"]["seconds"], card["config"]
-            st.cpu_seconds = prior_cpu_seconds(card)
-            parent_hist = card["training"].get("history", [])
-        else:
-            sd = torch.load(src, map_location=device, weights_only=True)
-            weights, prior, parent_cfg = sd["ema"], sd["train_seconds"], sd["config"]
-            st.cpu_seconds = prior_cpu_seconds(sd)
-            parent_hist = sd.get("history", [])
+        parent = load_parent(src, map_location=device)
+        weights, prior, parent_cfg = parent["weights"], parent["seconds"], parent["config"]
+        st.cpu_seconds, parent_hist = parent["cpu_seconds"], parent["history"]
         grown = load_grown(model, weights)  # the same net, or a deeper one (new blocks = identity)
         ema.load_state_dict(model.state_dict())
         gained_self_cond = SELF_COND_STEM in grown
