@@ -8,9 +8,11 @@ the soup keeps the first source's config.
 
 Compute is counted once: sources that share a lineage (the longest common
 prefix of their training histories, or a source the others trained on from)
-pay for that lineage once, and each adds only what it spent after it.  The
-checkpoint records every source under ``soup``, and its history ends with a row
-naming them.
+pay for that lineage once, and each adds only what it spent after it.  A source
+that is already a member of another source (a soup of soups, or a soup and a
+net trained on from it) adds nothing: its run is inside that source's count.
+The checkpoint records every source under ``soup``, and its history ends with a
+row naming them and their (step, cpu_seconds), so a later soup can tell.
 """
 from __future__ import annotations
 
@@ -39,6 +41,20 @@ def _shared(prefix: list[dict], key: str) -> float:
     return 0.0
 
 
+def _fingerprint(step, cpu_seconds) -> tuple[int, float]:
+    """How a soup names a member run: its step and CPU count (to 0.1 s)."""
+    return int(step), round(float(cpu_seconds), 1)
+
+
+def _members(part: dict) -> set[tuple[int, float]]:
+    """The runs a source already contains: the members of every soup in its
+    lineage (its own ``soup`` list, and the soup rows of its history)."""
+    rows = list(part.get("soup") or [])
+    for row in part["history"]:
+        rows += row.get("members", [])
+    return {_fingerprint(m["step"], m["cpu_seconds"]) for m in rows}
+
+
 def soup(sources: list[Path]) -> dict:
     """A run checkpoint whose ``ema`` is the mean of the sources' EMA weights;
     it has no optimizer state or raw net, so it is a parent (``train --init``,
@@ -65,18 +81,24 @@ def soup(sources: list[Path]) -> dict:
         else:
             weights[k] = v.clone()
     prefix = _common_prefix([p["history"] for p in parts])
+    # a source another one already contains is paid for there
+    inside = [any(i != j and _fingerprint(p["step"], p["cpu_seconds"]) in _members(q) for j, q in enumerate(parts))
+              for i, p in enumerate(parts)]
+    paid = [p for p, dup in zip(parts, inside) if not dup]
+    lineage = _common_prefix([p["history"] for p in paid])
     # a source whose whole history is the shared lineage is the others' ancestor
     # (they trained on from it): the lineage costs what it cost
-    ancestors = [p for p in parts if len(p["history"]) == len(prefix)]
+    ancestors = [p for p in paid if len(p["history"]) == len(lineage)]
     totals = {}
     for key in ("cpu_seconds", "seconds"):
         # (its own count is exact; the history rows are rounded to 0.1 s)
-        shared = max(p[key] for p in ancestors) if ancestors else _shared(prefix, key)
-        totals[key] = shared + sum(max(0.0, p[key] - shared) for p in parts)
+        shared = max(p[key] for p in ancestors) if ancestors else _shared(lineage, key)
+        totals[key] = shared + sum(max(0.0, p[key] - shared) for p in paid)
     members = [{"source": str(s), "step": p["step"], "cpu_seconds": round(p["cpu_seconds"], 1)}
                for s, p in zip(sources, parts)]
-    history = prefix + [{"soup_of": [str(s) for s in sources], "seconds": round(totals["seconds"], 1),
-                         "cpu_seconds": round(totals["cpu_seconds"], 1)}]
+    history = prefix + [{"soup_of": [str(s) for s in sources],
+                         "members": [{"step": m["step"], "cpu_seconds": m["cpu_seconds"]} for m in members],
+                         "seconds": round(totals["seconds"], 1), "cpu_seconds": round(totals["cpu_seconds"], 1)}]
     return {"config": first["config"], "ema": weights,
             "step": max(p["step"] for p in parts), "train_seconds": totals["seconds"],
             "cpu_seconds": totals["cpu_seconds"], "threads": first["threads"], "history": history, "warmup_from": 0,

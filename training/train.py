@@ -236,20 +236,20 @@ def load_parent(src: Path, map_location="cpu") -> dict:
     """What a net trained on from (``train --init``) or averaged (``training.soup``)
     takes of a run checkpoint or an exported model (``.pt`` with its card beside
     it): its EMA ``weights``, ``config``, ``history``, ``step``, wall ``seconds``,
-    ``cpu_seconds`` and ``threads``."""
+    ``cpu_seconds``, ``threads`` and, for a weight soup, its members (``soup``)."""
     src = Path(src)
     if src.suffix == ".pt" and src.with_suffix(".json").exists():
         weights, card = load_weights_from_store(src)
         tr = card["training"]
         return {"weights": weights, "config": card["config"], "history": tr.get("history", []),
                 "step": tr["steps"], "seconds": tr["seconds"], "cpu_seconds": prior_cpu_seconds(card),
-                "threads": tr.get("threads")}
+                "threads": tr.get("threads"), "soup": tr.get("soup", [])}
     sd = torch.load(src, map_location=map_location, weights_only=True)
     if not isinstance(sd, dict) or "ema" not in sd or "config" not in sd:
         raise ValueError(f"{src} is neither a run checkpoint (last.pt) nor an exported model with its card")
     return {"weights": sd["ema"], "config": sd["config"], "history": sd.get("history", []),
             "step": sd["step"], "seconds": sd["train_seconds"], "cpu_seconds": prior_cpu_seconds(sd),
-            "threads": sd.get("threads")}
+            "threads": sd.get("threads"), "soup": sd.get("soup", [])}
 
 
 SHAPE_FIELDS = ("base_channels", "res_blocks", "attn_levels", "self_cond")  # the model fields the train CLI can override

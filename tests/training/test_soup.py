@@ -11,8 +11,8 @@ import torch
 from tiny_run import tiny_run
 from training.__main__ import main
 from training.export import export
-from training.soup import soup, write_soup
-from training.train import train
+from training.soup import _fingerprint, _members, soup, write_soup
+from training.train import load_parent, train
 
 
 @pytest.fixture(scope="module")
@@ -85,3 +85,27 @@ def test_soup_refuses_other_architectures_and_single_sources(family, tmp_path):
     with pytest.raises(SystemExit):  # the CLI turns it into a usage error
         main(["soup", str(kids[0]), str(junk), "--out", str(tmp_path / "s.pt")])
     assert write_soup([kids[0], kids[1]], tmp_path / "w" / "last.pt")["step"] >= 1
+
+
+def test_a_member_of_another_source_is_not_paid_for_twice(family, tmp_path):
+    """A soup of a soup, its members and a net trained on from it pays each run once."""
+    root, data_dir, parent, kids = family
+    first = tmp_path / "s1" / "last.pt"
+    write_soup([parent, *kids], first)
+    train(tiny_run("flow", steps=2, seed=4), tmp_path / "grand", data_dir, init=first, progress=False)
+    grand = tmp_path / "grand" / "last.pt"
+    s1, g = (_load(x)["cpu_seconds"] for x in (first, grand))
+    assert g > s1
+    again = soup([first, kids[0], kids[1], grand])
+    assert again["cpu_seconds"] == pytest.approx(g, rel=1e-6)  # the kids are inside s1, s1 inside grand's count
+    assert soup([first, kids[1]])["cpu_seconds"] == pytest.approx(s1, rel=1e-6)
+    # an exported soup's card names its members too (its CPU-hours are rounded, so compare the names)
+    store = export(first, tmp_path / "store", data_dir, name="flow-8-s1", eval_mazes=4)
+    assert _fingerprint(_load(kids[0])["step"], _load(kids[0])["cpu_seconds"]) in _members(load_parent(store))
+    assert _fingerprint(_load(grand)["step"], _load(grand)["cpu_seconds"]) not in _members(load_parent(store))
+    # the members are named in the soup's history row, for soups made later
+    assert again["history"][-1]["members"][1] == {"step": _load(kids[0])["step"],
+                                                  "cpu_seconds": round(_load(kids[0])["cpu_seconds"], 1)}
+    # siblings that share no member are still each paid for
+    a, b, p = (_load(x)["cpu_seconds"] for x in (*kids, parent))
+    assert soup([kids[0], kids[1]])["cpu_seconds"] == pytest.approx(a + b - p, abs=0.1)  # rows are rounded to 0.1 s
