@@ -6,9 +6,9 @@ a net too, and often a better one than each (Wortsman et al., "Model soups",
 2022).  The sources must share the model config, the kind and the grid size;
 the soup keeps the first source's config.
 
-Compute is counted once: sources that share a lineage (the longest common
-prefix of their training histories, or a source the others trained on from)
-pay for that lineage once, and each adds only what it spent after it.  A source
+Compute is counted once: sources that share a lineage (a common stretch of
+their training histories, or a source the others trained on from) pay for it
+once, and each adds only what it spent after it.  A source
 that is already a member of another source (a soup of soups, or a soup and a
 net trained on from it) adds nothing: its run is inside that source's count.
 The checkpoint records every source under ``soup``, and its history ends with a
@@ -16,6 +16,7 @@ row naming them and their (step, cpu_seconds), so a later soup can tell.
 """
 from __future__ import annotations
 
+import json
 from dataclasses import asdict
 from pathlib import Path
 
@@ -33,12 +34,28 @@ def _common_prefix(histories: list[list[dict]]) -> list[dict]:
     return prefix
 
 
-def _shared(prefix: list[dict], key: str) -> float:
-    """The cost (``cpu_seconds`` or ``seconds``) recorded last in the shared lineage."""
-    for row in reversed(prefix):
-        if key in row:
-            return float(row[key])
-    return 0.0
+def _lineage_cost(parts: list[dict], key: str) -> float:
+    """What the sources cost together (``key``: ``cpu_seconds`` or ``seconds``),
+    each stretch of training once.  A run's history starts with its parent's, so
+    the histories form a tree; each source adds what it spent after the deepest
+    history row it shares with a source counted before it.  Shorter histories go
+    first, so an ancestor among the sources is counted by its own exact count
+    (the rows are rounded to 0.1 s), and so are the runs trained on from it."""
+    known: dict[tuple, float] = {}  # history prefix -> cost at its last row
+    total = 0.0
+    for p in sorted(parts, key=lambda p: len(p["history"])):
+        rows = tuple(json.dumps(r, sort_keys=True) for r in p["history"])
+        base = next((known[rows[:i]] for i in range(len(rows), 0, -1) if rows[:i] in known), 0.0)
+        total += max(0.0, float(p[key]) - base)
+        cost = 0.0
+        for i, row in enumerate(p["history"], 1):
+            if rows[:i] in known:
+                cost = known[rows[:i]]
+            elif "init_from" not in row:  # an init row marks where the parent ended: its cost, already known
+                cost = float(row.get(key, cost))
+            known.setdefault(rows[:i], cost)
+        known[rows] = float(p[key])
+    return total
 
 
 def _fingerprint(step, cpu_seconds) -> tuple[int, float]:
@@ -85,15 +102,7 @@ def soup(sources: list[Path]) -> dict:
     inside = [any(i != j and _fingerprint(p["step"], p["cpu_seconds"]) in _members(q) for j, q in enumerate(parts))
               for i, p in enumerate(parts)]
     paid = [p for p, dup in zip(parts, inside) if not dup]
-    lineage = _common_prefix([p["history"] for p in paid])
-    # a source whose whole history is the shared lineage is the others' ancestor
-    # (they trained on from it): the lineage costs what it cost
-    ancestors = [p for p in paid if len(p["history"]) == len(lineage)]
-    totals = {}
-    for key in ("cpu_seconds", "seconds"):
-        # (its own count is exact; the history rows are rounded to 0.1 s)
-        shared = max(p[key] for p in ancestors) if ancestors else _shared(lineage, key)
-        totals[key] = shared + sum(max(0.0, p[key] - shared) for p in paid)
+    totals = {key: _lineage_cost(paid, key) for key in ("cpu_seconds", "seconds")}
     members = [{"source": str(s), "step": p["step"], "cpu_seconds": round(p["cpu_seconds"], 1)}
                for s, p in zip(sources, parts)]
     history = prefix + [{"soup_of": [str(s) for s in sources],

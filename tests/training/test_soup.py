@@ -109,3 +109,17 @@ def test_a_member_of_another_source_is_not_paid_for_twice(family, tmp_path):
     # siblings that share no member are still each paid for
     a, b, p = (_load(x)["cpu_seconds"] for x in (*kids, parent))
     assert soup([kids[0], kids[1]])["cpu_seconds"] == pytest.approx(a + b - p, abs=0.1)  # rows are rounded to 0.1 s
+
+
+def test_a_lineage_shared_by_some_sources_only_is_paid_once(family, tmp_path):
+    """parent -> kid1, kid2; kid1 -> two grandkids: a soup of kid2 and both
+    grandkids pays for parent and kid1 once each."""
+    root, data_dir, parent, kids = family
+    grand = []
+    for seed in (5, 6):
+        train(tiny_run("flow", steps=2, seed=seed), tmp_path / f"g{seed}", data_dir, init=kids[0], progress=False)
+        grand.append(tmp_path / f"g{seed}" / "last.pt")
+    p, k1, k2, g1, g2 = (_load(x)["cpu_seconds"] for x in (parent, *kids, *grand))
+    want = p + (k1 - p) + (k2 - p) + (g1 - k1) + (g2 - k1)
+    assert soup([kids[1], *grand])["cpu_seconds"] == pytest.approx(want, abs=0.1)  # rows are rounded to 0.1 s
+    assert soup([kids[0], *grand])["cpu_seconds"] == pytest.approx(g1 + g2 - k1, rel=1e-6)  # kid1 is their ancestor
