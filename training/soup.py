@@ -8,9 +8,9 @@ the soup keeps the first source's config.
 
 Compute is counted once: sources that share a lineage (a common stretch of
 their training histories, or a source the others trained on from) pay for it
-once, and each adds only what it spent after it.  A source
-that is already a member of another source (a soup of soups, or a soup and a
-net trained on from it) adds nothing: its run is inside that source's count.
+once, and each adds only what it spent after it.  A source that is already a
+member of another source (a soup of soups, or a soup and a net trained on from
+it) adds nothing: its run is inside that source's count.
 The checkpoint records every source under ``soup``, and its history ends with a
 row naming them and their (step, cpu_seconds), so a later soup can tell.
 """
@@ -99,9 +99,9 @@ def soup(sources: list[Path]) -> dict:
             weights[k] = v.clone()
     prefix = _common_prefix([p["history"] for p in parts])
     # a source another one already contains is paid for there
-    inside = [any(i != j and _fingerprint(p["step"], p["cpu_seconds"]) in _members(q) for j, q in enumerate(parts))
-              for i, p in enumerate(parts)]
-    paid = [p for p, dup in zip(parts, inside) if not dup]
+    contains = [_members(q) for q in parts]
+    paid = [p for i, p in enumerate(parts)
+            if not any(i != j and _fingerprint(p["step"], p["cpu_seconds"]) in c for j, c in enumerate(contains))]
     totals = {key: _lineage_cost(paid, key) for key in ("cpu_seconds", "seconds")}
     members = [{"source": str(s), "step": p["step"], "cpu_seconds": round(p["cpu_seconds"], 1)}
                for s, p in zip(sources, parts)]
