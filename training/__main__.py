@@ -78,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--onestep-fraction", type=float, default=0.0,
                    help="flow only: share of each batch trained at t=1 (the one-step sampler's call) toward the "
                         "shortest route its own estimate favours, not A*'s tie-break (training.onestep)")
+    t.add_argument("--onestep-loss", choices=["mse", "hinge"], default="mse",
+                   help="with --onestep-fraction: MSE of x̂_0 to the ±1 route, or the squared hinge "
+                        "relu(1 - y x̂_0)², zero once a cell is past its target (training.onestep)")
     t.add_argument("--n-train", type=int, default=None,
                    help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
@@ -219,6 +222,7 @@ def main(argv: list[str] | None = None) -> int:
                                t1_fraction=args.t1_fraction, length_power=args.length_power,
                                onpolicy_fraction=args.onpolicy_fraction, onpolicy_steps=args.onpolicy_steps,
                                onpolicy_loss=args.onpolicy_loss, onestep_fraction=args.onestep_fraction,
+                               onestep_loss=args.onestep_loss,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
         except ValueError as e:
             ap.error(str(e))

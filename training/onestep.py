@@ -15,6 +15,15 @@ gradient runs through the choice of route.
 
 A self-conditioned net is called as at the first sampling step, with the x̂_0
 channel zero (``genplanner.selfcond.condition(cond, None)``).
+
+Two losses (``LOSSES``):
+  - ``mse``: the squared error of x̂_0 to the ±1 route mask;
+  - ``hinge``: the squared hinge relu(1 - y x̂_0)², y the ±1 target.  It is the
+    MSE wherever x̂_0 falls short of its target and zero beyond it.  One step's
+    plan is the sign of x̂_0, so a cell already past ±1 on the right side is
+    done; the MSE still pulls it back to exactly ±1, which spends the gradient
+    on the easy cells (most of the grid) rather than on the cells near zero,
+    where the route breaks or gains a branch.
 """
 from __future__ import annotations
 
@@ -25,12 +34,16 @@ from genplanner import flow, selfcond
 
 from .onpolicy import belief_targets
 
+LOSSES = ("mse", "hinge")
+
 
 def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
-                 self_cond: bool | None = None) -> torch.Tensor:
-    """MSE of the net's one-step plan x̂_0 to the shortest route nearest it
+                 self_cond: bool | None = None, loss: str = "mse") -> torch.Tensor:
+    """The error of the net's one-step plan x̂_0 to the shortest route nearest it
     (module docstring).  cond: (B, 3, H, W) mazes; self_cond: whether ``model``
-    takes the x̂_0 channel (default: ask the model)."""
+    takes the x̂_0 channel (default: ask the model); loss: one of ``LOSSES``."""
+    if loss not in LOSSES:
+        raise ValueError(f"one-step loss must be one of {LOSSES}, got {loss!r}")
     if cond.dim() != 4 or cond.shape[1] != selfcond.COND:
         raise ValueError(f"cond must be (B, {selfcond.COND}, H, W), got {tuple(cond.shape)}")
     b, _, h, w = cond.shape
@@ -41,7 +54,9 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     net_cond = selfcond.condition(cond, None) if self_cond else cond
     x0_hat = flow.x0_estimate(x1, model(x1, t, net_cond).float(), t)
     target = belief_targets(cond, x0_hat.detach()).to(x0_hat.dtype)
+    if loss == "hinge":
+        return F.relu(1 - target * x0_hat).pow(2).mean()
     return F.mse_loss(x0_hat, target)
 
 
-__all__ = ["onestep_loss"]
+__all__ = ["LOSSES", "onestep_loss"]

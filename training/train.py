@@ -35,7 +35,7 @@ from genplanner.symmetry import dihedral
 from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
-from .onestep import onestep_loss
+from .onestep import LOSSES as ONESTEP_LOSSES, onestep_loss
 from .onpolicy import LOSSES as ONPOLICY_LOSSES, onpolicy_loss
 from .predict import conditions, predict, score, targets
 from .reflow import load_couplings
@@ -65,6 +65,7 @@ class TrainConfig:
     onpolicy_steps: int = 10  # the Euler run those states come from
     onpolicy_loss: str = "velocity"  # velocity | x0: the space of the on-policy rows' MSE (training.onpolicy)
     onestep_fraction: float = 0.0  # flow only: share of rows at t = 1 toward the route the net's own estimate favours (training.onestep)
+    onestep_loss: str = "mse"  # mse | hinge: the one-step rows' loss (training.onestep)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -97,6 +98,10 @@ class TrainConfig:
         if self.onpolicy_fraction + self.onestep_fraction > 1.0:
             raise ValueError("onpolicy_fraction + onestep_fraction must be at most 1, got "
                              f"{self.onpolicy_fraction} + {self.onestep_fraction}")
+        if self.onestep_loss not in ONESTEP_LOSSES:
+            raise ValueError(f"onestep_loss must be one of {ONESTEP_LOSSES}, got {self.onestep_loss!r}")
+        if self.onestep_loss != "mse" and not self.onestep_fraction:
+            raise ValueError("onestep_loss is the loss of the one-step rows: it needs onestep_fraction > 0")
         if self.onpolicy_loss not in ONPOLICY_LOSSES:
             raise ValueError(f"onpolicy_loss must be one of {ONPOLICY_LOSSES}, got {self.onpolicy_loss!r}")
         if not 1 <= self.onpolicy_steps <= 1000:
@@ -435,7 +440,8 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
                     total = total + onpolicy_loss(net, model, cond[:m], g, steps=tc.onpolicy_steps,
                                                   self_cond=run.model.self_cond, space=tc.onpolicy_loss) * m
                 if o > m:
-                    total = total + onestep_loss(net, cond[m:o], g, self_cond=run.model.self_cond) * (o - m)
+                    total = total + onestep_loss(net, cond[m:o], g, self_cond=run.model.self_cond,
+                                                  loss=tc.onestep_loss) * (o - m)
                 loss = total / len(x0)
         opt.zero_grad(set_to_none=True)
         loss.backward()

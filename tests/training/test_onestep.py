@@ -57,6 +57,26 @@ def test_a_hedging_net_is_taught_the_route_it_leans_to():
     assert loss == pytest.approx(float(torch.nn.functional.mse_loss(plan, _mask(ALONG_TOP))), rel=1e-5)
 
 
+def test_the_hinge_loss_charges_only_the_cells_short_of_their_target():
+    top = _mask(ALONG_TOP)
+    # past the target on the right side everywhere: no hinge loss, some MSE
+    bold = Fixed(top * 3)
+    g = torch.Generator().manual_seed(0)
+    assert float(onestep_loss(bold, ROOM, g, loss="hinge")) == 0.0
+    assert float(onestep_loss(bold, ROOM, g, loss="mse")) == pytest.approx(4.0)
+    # short of it by 0.5 on every cell: hinge and MSE agree
+    timid = Fixed(top * 0.5)
+    assert float(onestep_loss(timid, ROOM, g, loss="hinge")) == pytest.approx(0.25)
+    assert float(onestep_loss(timid, ROOM, g, loss="mse")) == pytest.approx(0.25)
+    # one route cell on the wrong side (x = -0.2, target +1) and the rest past target
+    plan = top * 2
+    plan[0, 0, 0, 1] = -0.2
+    loss = float(onestep_loss(Fixed(plan), ROOM, g, loss="hinge"))
+    assert loss > 0  # the target is still a shortest route (the top one or one beside it)
+    with pytest.raises(ValueError, match="one-step loss"):
+        onestep_loss(bold, ROOM, g, loss="l1")
+
+
 @pytest.mark.parametrize("self_cond", [False, True])
 def test_the_loss_trains_a_real_net(tmp_path, self_cond):
     d = ensure_dataset(TINY_DATA, tmp_path, workers=1)["train"]
@@ -77,7 +97,8 @@ def test_config_checks_and_rows():
     assert onestep_rows(TrainConfig(kind="flow", onestep_fraction=1.0), 32) == 32
     for bad in (dict(kind="diff", onestep_fraction=0.5), dict(kind="flow", onestep_fraction=-0.1),
                 dict(kind="flow", onestep_fraction=0.5, couplings="x.npz"),
-                dict(kind="flow", onestep_fraction=0.6, onpolicy_fraction=0.5)):
+                dict(kind="flow", onestep_fraction=0.6, onpolicy_fraction=0.5),
+                dict(kind="flow", onestep_loss="hinge"), dict(kind="flow", onestep_fraction=1.0, onestep_loss="l1")):
         with pytest.raises(ValueError):
             TrainConfig(**bad)
 
@@ -96,7 +117,12 @@ def test_a_onestep_run_trains_records_itself_and_differs(tmp_path):
     mixed = train(tiny_run("flow", steps=2, onpolicy_fraction=0.5, onestep_fraction=0.25, onpolicy_steps=3),
                   tmp_path / "mixed", data_dir, progress=False)
     allone = train(tiny_run("flow", steps=2, onestep_fraction=1.0), tmp_path / "all", data_dir, progress=False)
-    assert mixed.step == 2 and allone.step == 2
+    hinge = train(tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge"), tmp_path / "hinge",
+                  data_dir, progress=False)
+    assert mixed.step == 2 and allone.step == 2 and hinge.step == 2
+    assert torch.load(tmp_path / "hinge" / "last.pt", weights_only=True)["config"]["train"]["onestep_loss"] == "hinge"
+    a, b = allone.model.state_dict(), hinge.model.state_dict()
+    assert any(not torch.equal(a[k], b[k]) for k in a)
 
 
 def test_a_mixed_onestep_run_under_ddp_is_refused(tmp_path, monkeypatch):
