@@ -13,6 +13,7 @@ from genplanner import exported
 
 from .data import TABLE1, ensure_dataset, parse_density, table1_config
 from .objectives import DIFF_WEIGHTINGS
+from .onestep import LOSSES as ONESTEP_LOSSES
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--onestep-fraction", type=float, default=0.0,
                    help="flow only: share of each batch trained at t=1 (the one-step sampler's call) toward the "
                         "shortest route its own estimate favours, not A*'s tie-break (training.onestep)")
-    t.add_argument("--onestep-loss", choices=["mse", "hinge"], default="mse",
+    t.add_argument("--onestep-loss", choices=ONESTEP_LOSSES, default="mse",
                    help="with --onestep-fraction: MSE of x̂_0 to the ±1 route, or the squared hinge "
                         "relu(1 - y x̂_0)², zero once a cell is past its target (training.onestep)")
     t.add_argument("--n-train", type=int, default=None,
