@@ -1,4 +1,4 @@
-"""``python -m training {data,train,reflow,eval,export,soup,guide,shift,curves} ...`` — see README."""
+"""``python -m training {data,train,reflow,distill,eval,export,soup,guide,shift,curves} ...`` — see README."""
 from __future__ import annotations
 
 import argparse
@@ -82,6 +82,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--onestep-loss", choices=ONESTEP_LOSSES, default="mse",
                    help="with --onestep-fraction: MSE of x̂_0 to the ±1 route, or the squared hinge "
                         "relu(1 - y x̂_0)², zero once a cell is past its target (training.onestep)")
+    t.add_argument("--onestep-targets", type=Path, default=None,
+                   help="with --onestep-fraction: fixed routes per maze from `distill` (a teacher's verified "
+                        "best-of-K) instead of the route the row's own estimate favours; trains on those mazes only")
     t.add_argument("--n-train", type=int, default=None,
                    help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
@@ -116,6 +119,17 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--limit", type=int, default=None, help="only the first N train mazes")
     r.add_argument("--n-train", type=int, default=None, help="train mazes (default: Table 1's count)")
     _common(r)
+
+    ds = sub.add_parser("distill", help="fixed one-step targets: the shortest route nearest a FlowPlanner's "
+                                        "verified best-of-K plan for each train maze (training.distill)")
+    ds.add_argument("--teacher", type=Path, required=True, help="an exported FlowPlanner, e.g. model_store/flow-48-1step.pt")
+    ds.add_argument("--out", type=Path, required=True, help="the targets .npz to write")
+    ds.add_argument("--samples", type=_positive_int, default=8, help="candidates per maze (candidate i on symmetry i mod 8)")
+    ds.add_argument("--steps", type=_positive_int, default=1, help="the teacher's Euler steps per candidate")
+    ds.add_argument("--sample-seed", type=int, default=0, help="seed of the candidates' noise")
+    ds.add_argument("--limit", type=_positive_int, default=None, help="only the first N train mazes")
+    ds.add_argument("--n-train", type=int, default=None, help="train mazes (default: Table 1's count)")
+    _common(ds)
 
     e = sub.add_parser("eval", help="the paper's tables on the committed checkpoints")
     e.add_argument("--store", type=Path, default=Path("model_store"))
@@ -214,6 +228,13 @@ def main(argv: list[str] | None = None) -> int:
                 teacher = load_couplings(args.couplings)[1]["teacher_sha256"]
             except (OSError, ValueError) as e:
                 ap.error(f"--couplings: {e}")
+        targets_teacher = ""
+        if args.onestep_targets is not None:
+            from .distill import load_targets
+            try:
+                targets_teacher = load_targets(args.onestep_targets)[1]["teacher_sha256"]
+            except (OSError, ValueError) as e:
+                ap.error(f"--onestep-targets: {e}")
         try:
             tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                                warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay,
@@ -224,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                                onpolicy_fraction=args.onpolicy_fraction, onpolicy_steps=args.onpolicy_steps,
                                onpolicy_loss=args.onpolicy_loss, onestep_fraction=args.onestep_fraction,
                                onestep_loss=args.onestep_loss,
+                               onestep_targets=str(args.onestep_targets or ""),
+                               onestep_targets_teacher=targets_teacher,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
         except ValueError as e:
             ap.error(str(e))
@@ -332,6 +355,41 @@ def main(argv: list[str] | None = None) -> int:
         first = int((pairs["tries_used"] == 1).sum())
         print(json.dumps({"out": str(args.out), "pairs": len(pairs["maze_index"]), "mazes": n,
                           "first_try": first, "seconds": round(time.time() - t0, 1)}))
+        return 0
+
+    if args.cmd == "distill":
+        import time
+        from genplanner.guidance import with_sampling
+
+        from .distill import make_targets, save_targets, summary
+        from .export import sha256
+        card_path = args.teacher.with_suffix(".json")
+        if not args.teacher.exists() or not card_path.exists():
+            ap.error(f"--teacher: {args.teacher} and its card {card_path} must both exist")
+        card = json.loads(card_path.read_text())
+        if card.get("kind") != "flow":
+            ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
+        cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
+        try:  # the teacher samples as it is served: on its card's Euler times
+            teacher = with_sampling(exported.load(args.teacher), card)
+        except RuntimeError as e:
+            ap.error(f"--teacher: {e}")
+        train_split = ensure_dataset(cfg, args.data_dir)["train"]
+        t0 = time.time()
+
+        def report(done, n):
+            if done % 600 < 12 or done == n:
+                print(f"{done}/{n} mazes ({time.time() - t0:.0f} s)", flush=True)
+        try:
+            tg = make_targets(teacher, train_split, samples=args.samples, steps=args.steps,
+                              seed=args.sample_seed, n=args.limit, progress=report)
+        except ValueError as e:
+            ap.error(str(e))
+        meta = {"teacher": str(args.teacher), "teacher_sha256": sha256(args.teacher), "samples": args.samples,
+                "steps": args.steps, "sample_seed": args.sample_seed, "mazes": len(tg["maze_index"]),
+                "data": asdict(cfg)}
+        save_targets(args.out, tg, meta)
+        print(json.dumps({"out": str(args.out), **summary(tg), "seconds": round(time.time() - t0, 1)}))
         return 0
 
     if args.cmd == "curves":

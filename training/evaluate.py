@@ -112,7 +112,9 @@ def train_data_note(card: dict) -> str:
     if train_cfg.get("onpolicy_fraction"):
         notes.append(f"{train_cfg['onpolicy_fraction']:.0%} of rows on the sampler's own states")
     if train_cfg.get("onestep_fraction"):
-        notes.append(f"{train_cfg['onestep_fraction']:.0%} of rows one-step, self-consistent targets")
+        fixed = train_cfg.get("onestep_targets")
+        notes.append(f"{train_cfg['onestep_fraction']:.0%} of rows one-step, "
+                     + ("fixed targets from a teacher's verified best-of-K" if fixed else "self-consistent targets"))
     return f" ({'; '.join(notes)})" if notes else ""
 
 

@@ -38,22 +38,29 @@ LOSSES = ("mse", "hinge")
 
 
 def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
-                 self_cond: bool | None = None, loss: str = "mse") -> torch.Tensor:
+                 self_cond: bool | None = None, loss: str = "mse",
+                 target: torch.Tensor | None = None) -> torch.Tensor:
     """The error of the net's one-step plan x̂_0 to the shortest route nearest it
     (module docstring).  cond: (B, 3, H, W) mazes; self_cond: whether ``model``
-    takes the x̂_0 channel (default: ask the model); loss: one of ``LOSSES``."""
+    takes the x̂_0 channel (default: ask the model); loss: one of ``LOSSES``;
+    target: fixed (B, 1, H, W) ±1 routes instead (:mod:`training.distill`: the
+    same route whatever the noise)."""
     if loss not in LOSSES:
         raise ValueError(f"one-step loss must be one of {LOSSES}, got {loss!r}")
     if cond.dim() != 4 or cond.shape[1] != selfcond.COND:
         raise ValueError(f"cond must be (B, {selfcond.COND}, H, W), got {tuple(cond.shape)}")
     b, _, h, w = cond.shape
+    if target is not None and tuple(target.shape) != (b, 1, h, w):
+        raise ValueError(f"target must be (B, 1, H, W) = {(b, 1, h, w)}, got {tuple(target.shape)}")
     x1 = torch.randn((b, 1, h, w), generator=generator).to(cond.device)
     t = torch.ones(b, device=cond.device)
     if self_cond is None:
         self_cond = selfcond.wants(model)
     net_cond = selfcond.condition(cond, None) if self_cond else cond
     x0_hat = flow.x0_estimate(x1, model(x1, t, net_cond).float(), t)
-    target = belief_targets(cond, x0_hat.detach()).to(x0_hat.dtype)
+    if target is None:
+        target = belief_targets(cond, x0_hat.detach())
+    target = target.to(device=x0_hat.device, dtype=x0_hat.dtype)
     if loss == "hinge":
         return F.relu(1 - target * x0_hat).pow(2).mean()
     return F.mse_loss(x0_hat, target)

@@ -34,6 +34,7 @@ from genplanner.symmetry import dihedral
 
 from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
+from .distill import load_targets
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
 from .onestep import LOSSES as ONESTEP_LOSSES, onestep_loss
 from .onpolicy import LOSSES as ONPOLICY_LOSSES, onpolicy_loss
@@ -66,6 +67,8 @@ class TrainConfig:
     onpolicy_loss: str = "velocity"  # velocity | x0: the space of the on-policy rows' MSE (training.onpolicy)
     onestep_fraction: float = 0.0  # flow only: share of rows at t = 1 toward the route the net's own estimate favours (training.onestep)
     onestep_loss: str = "mse"  # mse | hinge: the one-step rows' loss (training.onestep)
+    onestep_targets: str = ""  # a training.distill targets .npz: fixed routes per maze for every row; "" = each row's own
+    onestep_targets_teacher: str = ""  # the sha256 of the teacher those targets must come from ("" = any)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -100,6 +103,10 @@ class TrainConfig:
                              f"{self.onpolicy_fraction} + {self.onestep_fraction}")
         if self.onestep_loss not in ONESTEP_LOSSES:
             raise ValueError(f"onestep_loss must be one of {ONESTEP_LOSSES}, got {self.onestep_loss!r}")
+        if self.onestep_targets and not self.onestep_fraction:
+            raise ValueError("onestep_targets are the one-step rows' targets: they need onestep_fraction > 0")
+        if self.onestep_targets and (self.relabel or self.couplings):
+            raise ValueError("onestep_targets bring their own routes: not with relabel or couplings")
         if self.onestep_loss != "mse" and not self.onestep_fraction:
             raise ValueError("onestep_loss is the loss of the one-step rows: it needs onestep_fraction > 0")
         if self.onpolicy_loss not in ONPOLICY_LOSSES:
@@ -291,6 +298,21 @@ def coupled_batches(tc: TrainConfig, data_cfg: DataConfig, tr: dict) -> tuple[to
     return x0, x1, conditions(tr, idx)
 
 
+def distilled_batches(tc: TrainConfig, data_cfg: DataConfig, tr: dict) -> tuple[torch.Tensor, torch.Tensor, np.ndarray]:
+    """(x0, cond, maze indices) of a one-step targets file (training.distill),
+    checked against the run: made on this run's train split, by the teacher it names."""
+    fixed, meta = load_targets(Path(tc.onestep_targets))
+    if DataConfig.from_dict(meta["data"]) != data_cfg:
+        raise ValueError(f"{tc.onestep_targets} was made on another dataset ({meta.get('data')}) than this run's")
+    if tc.onestep_targets_teacher and meta["teacher_sha256"] != tc.onestep_targets_teacher:
+        raise ValueError(f"{tc.onestep_targets} comes from teacher {meta['teacher_sha256'][:12]}, "
+                         f"not the run's {tc.onestep_targets_teacher[:12]}: regenerate it with that teacher")
+    idx = fixed["maze_index"].astype(np.int64)
+    if idx.min() < 0 or idx.max() >= len(tr["walls"]) or fixed["x0"].shape[1:] != tr["walls"].shape[1:]:
+        raise ValueError(f"{tc.onestep_targets}: maze indices or grid size outside the train split")
+    return torch.from_numpy(fixed["x0"][:, None].astype(np.float32)), conditions(tr, idx), idx
+
+
 def _ddp_setup() -> tuple[int, int]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -332,8 +354,13 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         data = ensure_dataset(run.data, data_dir)
     tr, ev = data["train"], data["eval"]
     x1_all = None
+    lengths = tr["length"]
+    fixed_targets = bool(tc.onestep_targets)
     if tc.couplings:
         x0_all, x1_all, cond_all = coupled_batches(tc, run.data, tr)
+    elif fixed_targets:  # only the mazes the file has a route for; that route is every row's target
+        x0_all, cond_all, idx = distilled_batches(tc, run.data, tr)
+        lengths = lengths[idx]
     else:
         x0_all, cond_all = targets(tr, slice(None)), conditions(tr, slice(None))
 
@@ -408,7 +435,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
     seconds_at_start = st.train_seconds
     c0, cpu_at_start = time.process_time(), st.cpu_seconds
     n = len(x0_all)
-    weights = length_weights(tr["length"], tc.length_power)
+    weights = length_weights(lengths, tc.length_power)
     done = False
     while st.step < tc.steps and not done:
         g = step_generator(tc.seed, st.step, rank)
@@ -441,7 +468,8 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
                                                   self_cond=run.model.self_cond, space=tc.onpolicy_loss) * m
                 if o > m:
                     total = total + onestep_loss(net, cond[m:o], g, self_cond=run.model.self_cond,
-                                                  loss=tc.onestep_loss) * (o - m)
+                                                  loss=tc.onestep_loss,
+                                                  target=x0[m:o] if fixed_targets else None) * (o - m)
                 loss = total / len(x0)
         opt.zero_grad(set_to_none=True)
         loss.backward()
