@@ -34,6 +34,36 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _flow_teacher(ap: argparse.ArgumentParser, args):
+    """(teacher, dataset config, train split) for ``reflow`` and ``distill``:
+    the exported FlowPlanner ``--teacher`` names (its card beside it), sampling
+    as it is served, on its card's Euler times."""
+    from genplanner.guidance import with_sampling
+    card_path = args.teacher.with_suffix(".json")
+    if not args.teacher.exists() or not card_path.exists():
+        ap.error(f"--teacher: {args.teacher} and its card {card_path} must both exist")
+    card = json.loads(card_path.read_text())
+    if card.get("kind") != "flow":
+        ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
+    cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
+    try:
+        teacher = with_sampling(exported.load(args.teacher), card)
+    except RuntimeError as e:
+        ap.error(f"--teacher: {e}")
+    return teacher, cfg, ensure_dataset(cfg, args.data_dir)["train"]
+
+
+def _teacher_sha256(ap: argparse.ArgumentParser, flag: str, path: Path | None, loader) -> str:
+    """The teacher sha256 recorded in a couplings or targets file ("" without one);
+    a usage error naming ``flag`` when ``loader`` cannot read it."""
+    if path is None:
+        return ""
+    try:
+        return loader(path)[1]["teacher_sha256"]
+    except (OSError, ValueError) as e:
+        ap.error(f"{flag}: {e}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m training")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -221,20 +251,10 @@ def main(argv: list[str] | None = None) -> int:
             mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
         except ValueError as e:
             ap.error(str(e))
-        teacher = ""
-        if args.couplings is not None:
-            from .reflow import load_couplings
-            try:
-                teacher = load_couplings(args.couplings)[1]["teacher_sha256"]
-            except (OSError, ValueError) as e:
-                ap.error(f"--couplings: {e}")
-        targets_teacher = ""
-        if args.onestep_targets is not None:
-            from .distill import load_targets
-            try:
-                targets_teacher = load_targets(args.onestep_targets)[1]["teacher_sha256"]
-            except (OSError, ValueError) as e:
-                ap.error(f"--onestep-targets: {e}")
+        from .distill import load_targets
+        from .reflow import load_couplings
+        teacher = _teacher_sha256(ap, "--couplings", args.couplings, load_couplings)
+        targets_teacher = _teacher_sha256(ap, "--onestep-targets", args.onestep_targets, load_targets)
         try:
             tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                                warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay,
@@ -325,23 +345,11 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.cmd == "reflow":
         import time
-        from genplanner.guidance import with_sampling
         from genplanner.samplers import time_shift
 
         from .export import sha256
         from .reflow import make_couplings, save_couplings
-        card_path = args.teacher.with_suffix(".json")
-        if not args.teacher.exists() or not card_path.exists():
-            ap.error(f"--teacher: {args.teacher} and its card {card_path} must both exist")
-        card = json.loads(card_path.read_text())
-        if card.get("kind") != "flow":
-            ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
-        cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
-        try:  # the teacher samples as it is served: on its card's Euler times
-            teacher = with_sampling(exported.load(args.teacher), card)
-        except RuntimeError as e:
-            ap.error(f"--teacher: {e}")
-        train_split = ensure_dataset(cfg, args.data_dir)["train"]
+        teacher, cfg, train_split = _flow_teacher(ap, args)
         n = len(train_split["walls"]) if args.limit is None else min(args.limit, len(train_split["walls"]))
         t0 = time.time()
         try:
@@ -359,22 +367,10 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.cmd == "distill":
         import time
-        from genplanner.guidance import with_sampling
 
         from .distill import make_targets, save_targets, summary
         from .export import sha256
-        card_path = args.teacher.with_suffix(".json")
-        if not args.teacher.exists() or not card_path.exists():
-            ap.error(f"--teacher: {args.teacher} and its card {card_path} must both exist")
-        card = json.loads(card_path.read_text())
-        if card.get("kind") != "flow":
-            ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
-        cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
-        try:  # the teacher samples as it is served: on its card's Euler times
-            teacher = with_sampling(exported.load(args.teacher), card)
-        except RuntimeError as e:
-            ap.error(f"--teacher: {e}")
-        train_split = ensure_dataset(cfg, args.data_dir)["train"]
+        teacher, cfg, train_split = _flow_teacher(ap, args)
         t0 = time.time()
 
         def report(done, n):

@@ -11,25 +11,12 @@ import torch
 from genplanner.maze import Maze
 from genplanner.metrics import evaluate_plan
 from training.augment import canonical_paths
-from training.data import ensure_dataset
 from training.distill import load_targets, make_targets, save_targets, summary
 from training.evaluate import train_data_note
 from training.onestep import onestep_loss
 from training.predict import conditions, targets
 from training.train import TrainConfig, train
 from tiny_run import TINY_DATA, tiny_run
-
-
-@pytest.fixture(scope="module")
-def data_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("data")
-    ensure_dataset(TINY_DATA, d, workers=1)
-    return d
-
-
-@pytest.fixture(scope="module")
-def train_split(data_dir):
-    return ensure_dataset(TINY_DATA, data_dir, workers=1)["train"]
 
 
 def oracle(x, t, cond):
@@ -61,46 +48,46 @@ def _is_shortest_route(split, i, x0):
     return m.validity and m.single_path and m.length_ratio == 1.0
 
 
-def test_a_perfect_teacher_gives_verified_shortest_routes(train_split):
-    tg = make_targets(oracle, train_split, samples=4, n=20, mazes_per_batch=6)
+def test_a_perfect_teacher_gives_verified_shortest_routes(tiny_train_split):
+    tg = make_targets(oracle, tiny_train_split, samples=4, n=20, mazes_per_batch=6)
     assert tg["maze_index"].tolist() == list(range(20))
     assert tg["x0"].shape == (20, 8, 8) and tg["x0"].dtype == np.int8
     assert tg["verified"].all() and np.all(tg["valid_candidates"] == 4)
-    assert np.array_equal(tg["candidate_length"], train_split["length"][:20])
-    assert all(_is_shortest_route(train_split, i, tg["x0"][i]) for i in range(20))
+    assert np.array_equal(tg["candidate_length"], tiny_train_split["length"][:20])
+    assert all(_is_shortest_route(tiny_train_split, i, tg["x0"][i]) for i in range(20))
     assert summary(tg) == {"mazes": 20, "verified": 100.0, "mean_valid_candidates": 4.0}
 
 
-def test_the_verified_candidate_is_chosen_and_failures_are_recorded(train_split):
-    picked = make_targets(FirstCandidateOnly(8), train_split, samples=8, n=12, mazes_per_batch=5)
+def test_the_verified_candidate_is_chosen_and_failures_are_recorded(tiny_train_split):
+    picked = make_targets(FirstCandidateOnly(8), tiny_train_split, samples=8, n=12, mazes_per_batch=5)
     assert picked["verified"].all() and np.all(picked["valid_candidates"] == 1)
     # candidate 0 sees the maze as given: its plan is A*'s, and the target is that route
-    want = targets(train_split, slice(0, 12))[:, 0].numpy().astype(np.int8)
+    want = targets(tiny_train_split, slice(0, 12))[:, 0].numpy().astype(np.int8)
     assert np.array_equal(picked["x0"], want)
-    none = make_targets(blank, train_split, samples=3, n=12)
+    none = make_targets(blank, tiny_train_split, samples=3, n=12)
     assert not none["verified"].any() and np.all(none["valid_candidates"] == 0)
     assert np.all(none["candidate_length"] == -1)
     # still a target for every maze: a shortest route (the one nearest a blank plan)
-    assert all(_is_shortest_route(train_split, i, none["x0"][i]) for i in range(12))
+    assert all(_is_shortest_route(tiny_train_split, i, none["x0"][i]) for i in range(12))
     with pytest.raises(ValueError, match="samples"):
-        make_targets(oracle, train_split, samples=0, n=4)
+        make_targets(oracle, tiny_train_split, samples=0, n=4)
 
 
-def test_the_candidates_noise_is_seeded(train_split):
+def test_the_candidates_noise_is_seeded(tiny_train_split):
     seen = []
 
     def spy(x, t, cond):
         seen.append(x.clone())
         return oracle(x, t, cond)
 
-    make_targets(spy, train_split, samples=2, n=4, seed=3)
-    make_targets(spy, train_split, samples=2, n=4, seed=3)
-    make_targets(spy, train_split, samples=2, n=4, seed=4)
+    make_targets(spy, tiny_train_split, samples=2, n=4, seed=3)
+    make_targets(spy, tiny_train_split, samples=2, n=4, seed=3)
+    make_targets(spy, tiny_train_split, samples=2, n=4, seed=4)
     assert torch.equal(seen[0], seen[1]) and not torch.allclose(seen[0], seen[2])
 
 
-def test_save_load_roundtrip_and_bad_files(tmp_path, train_split):
-    tg = make_targets(oracle, train_split, samples=2, n=8)
+def test_save_load_roundtrip_and_bad_files(tmp_path, tiny_train_split):
+    tg = make_targets(oracle, tiny_train_split, samples=2, n=8)
     meta = {"teacher_sha256": "ab" * 32, "data": asdict(TINY_DATA)}
     save_targets(tmp_path / "t.npz", tg, meta)
     back, meta_back = load_targets(tmp_path / "t.npz")
@@ -149,36 +136,36 @@ def test_config_checks():
     TrainConfig(kind="flow", onestep_fraction=1.0, onestep_targets="t.npz", augment=True)
 
 
-def test_training_toward_fixed_targets_fits_them_and_checks_their_source(tmp_path, data_dir, train_split):
+def test_training_toward_fixed_targets_fits_them_and_checks_their_source(tmp_path, tiny_data_dir, tiny_train_split):
     # targets from a teacher that plans only candidate 0, on the first 32 mazes
-    tg = make_targets(FirstCandidateOnly(2), train_split, samples=2, n=32)
+    tg = make_targets(FirstCandidateOnly(2), tiny_train_split, samples=2, n=32)
     path = tmp_path / "t.npz"
     save_targets(path, tg, {"teacher_sha256": "cd" * 32, "data": asdict(TINY_DATA)})
     run = tiny_run("flow", steps=40, warmup=0, lr=3e-3, batch_size=16, onestep_fraction=1.0,
                    onestep_loss="hinge", onestep_targets=str(path), onestep_targets_teacher="cd" * 32,
                    augment=True)
-    st = train(run, tmp_path / "run", data_dir, progress=False)
+    st = train(run, tmp_path / "run", tiny_data_dir, progress=False)
     assert st.step == 40
     saved = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
     assert saved["config"]["train"]["onestep_targets"] == str(path)
     assert "verified best-of-K" in train_data_note({"config": saved["config"]})
     # the one-step plan now agrees with the fixed routes more often than the untrained net's does
-    cond = conditions(train_split, np.arange(16))
+    cond = conditions(tiny_train_split, np.arange(16))
     want = torch.from_numpy(tg["x0"][:16, None].astype(np.float32))
     g = torch.Generator().manual_seed(1)
     x1 = torch.randn(16, 1, 8, 8, generator=g)
     with torch.no_grad():
         trained = x1 - st.ema.eval()(x1, torch.ones(16), cond)
-        fresh = x1 - train(replace(run, train=replace(run.train, steps=0)), tmp_path / "fresh", data_dir,
+        fresh = x1 - train(replace(run, train=replace(run.train, steps=0)), tmp_path / "fresh", tiny_data_dir,
                            progress=False).ema.eval()(x1, torch.ones(16), cond)
     agree = lambda x0: float(((x0 > 0) == (want > 0)).float().mean())  # noqa: E731
     assert agree(trained) > agree(fresh) + 0.05
     # the targets must match the run's teacher and dataset
     wrong_teacher = replace(run, train=replace(run.train, onestep_targets_teacher="ef" * 32))
     with pytest.raises(ValueError, match="teacher"):
-        train(wrong_teacher, tmp_path / "wrong", data_dir, progress=False)
+        train(wrong_teacher, tmp_path / "wrong", tiny_data_dir, progress=False)
     other = tmp_path / "other.npz"
     save_targets(other, tg, {"teacher_sha256": "cd" * 32, "data": dict(asdict(TINY_DATA), seed=5)})
     with pytest.raises(ValueError, match="another dataset"):
-        train(replace(run, train=replace(run.train, onestep_targets=str(other))), tmp_path / "o", data_dir,
+        train(replace(run, train=replace(run.train, onestep_targets=str(other))), tmp_path / "o", tiny_data_dir,
               progress=False)

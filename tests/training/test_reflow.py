@@ -16,18 +16,6 @@ from training.train import TrainConfig, train
 from tiny_run import TINY_DATA, tiny_run
 
 
-@pytest.fixture(scope="module")
-def data_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("data")
-    ensure_dataset(TINY_DATA, d, workers=1)
-    return d
-
-
-@pytest.fixture(scope="module")
-def train_split(data_dir):
-    return ensure_dataset(TINY_DATA, data_dir, workers=1)["train"]
-
-
 def oracle(x, t, cond):
     """A perfect FlowPlanner: the velocity that reaches the A* plan at t = 0."""
     x0 = canonical_paths(cond)
@@ -47,35 +35,35 @@ class FailFirstCalls:
         return oracle(x, t, cond)
 
 
-def test_oracle_pairs_are_the_astar_plans_from_their_own_noise(train_split):
-    pairs = make_couplings(oracle, train_split, steps=3, tries=2, seed=5, batch_size=16, n=40)
+def test_oracle_pairs_are_the_astar_plans_from_their_own_noise(tiny_train_split):
+    pairs = make_couplings(oracle, tiny_train_split, steps=3, tries=2, seed=5, batch_size=16, n=40)
     assert pairs["maze_index"].tolist() == list(range(40))  # all verified on the first try
     assert np.all(pairs["tries_used"] == 1)
-    want = targets(train_split, slice(0, 40))[:, 0].numpy()
+    want = targets(tiny_train_split, slice(0, 40))[:, 0].numpy()
     assert np.array_equal(pairs["x0"], want.astype(np.int8))
     assert pairs["x1"].shape == want.shape and pairs["x1"].dtype == np.float32
     # the noise is the one the plan was sampled from: deterministic, and not shared across mazes
-    again = make_couplings(oracle, train_split, steps=3, tries=2, seed=5, batch_size=16, n=40)
+    again = make_couplings(oracle, tiny_train_split, steps=3, tries=2, seed=5, batch_size=16, n=40)
     assert np.array_equal(pairs["x1"], again["x1"])
     assert not np.allclose(pairs["x1"][0], pairs["x1"][1])
-    other = make_couplings(oracle, train_split, steps=3, tries=2, seed=6, batch_size=16, n=40)
+    other = make_couplings(oracle, tiny_train_split, steps=3, tries=2, seed=6, batch_size=16, n=40)
     assert not np.allclose(pairs["x1"], other["x1"])
 
 
-def test_failed_plans_are_retried_with_new_noise_then_dropped(train_split):
+def test_failed_plans_are_retried_with_new_noise_then_dropped(tiny_train_split):
     # steps=1: one call per try; the first batch of 16 fails its first try only
-    pairs = make_couplings(FailFirstCalls(1), train_split, steps=1, tries=2, seed=0, batch_size=16, n=16)
+    pairs = make_couplings(FailFirstCalls(1), tiny_train_split, steps=1, tries=2, seed=0, batch_size=16, n=16)
     assert pairs["maze_index"].tolist() == list(range(16)) and np.all(pairs["tries_used"] == 2)
-    first = make_couplings(oracle, train_split, steps=1, tries=2, seed=0, batch_size=16, n=16)
+    first = make_couplings(oracle, tiny_train_split, steps=1, tries=2, seed=0, batch_size=16, n=16)
     assert not np.allclose(pairs["x1"], first["x1"])  # the retry drew another noise
-    none = make_couplings(FailFirstCalls(10), train_split, steps=1, tries=3, seed=0, batch_size=16, n=16)
+    none = make_couplings(FailFirstCalls(10), tiny_train_split, steps=1, tries=3, seed=0, batch_size=16, n=16)
     assert len(none["maze_index"]) == 0 and none["x1"].shape == (0, 8, 8)
     with pytest.raises(ValueError, match="tries"):
-        make_couplings(oracle, train_split, tries=0, n=4)
+        make_couplings(oracle, tiny_train_split, tries=0, n=4)
 
 
-def test_save_load_roundtrip_and_bad_files(tmp_path, train_split):
-    pairs = make_couplings(oracle, train_split, steps=2, tries=1, batch_size=8, n=8)
+def test_save_load_roundtrip_and_bad_files(tmp_path, tiny_train_split):
+    pairs = make_couplings(oracle, tiny_train_split, steps=2, tries=1, batch_size=8, n=8)
     meta = {"teacher_sha256": "ab" * 32, "data": asdict(TINY_DATA)}
     save_couplings(tmp_path / "c.npz", pairs, meta)
     back, meta_back = load_couplings(tmp_path / "c.npz")
@@ -121,30 +109,30 @@ def test_config_refuses_couplings_outside_flow():
         TrainConfig(kind="flow", t1_fraction=1.5)
 
 
-def test_training_on_couplings_fits_them_and_checks_their_source(tmp_path, data_dir, train_split):
-    pairs = make_couplings(oracle, train_split, steps=2, tries=1, batch_size=32)
+def test_training_on_couplings_fits_them_and_checks_their_source(tmp_path, tiny_data_dir, tiny_train_split):
+    pairs = make_couplings(oracle, tiny_train_split, steps=2, tries=1, batch_size=32)
     path = tmp_path / "c.npz"
     save_couplings(path, pairs, {"teacher_sha256": "cd" * 32, "data": asdict(TINY_DATA)})
     run = tiny_run("flow", steps=40, warmup=0, lr=3e-3, batch_size=16, couplings=str(path),
                    couplings_teacher="cd" * 32, t1_fraction=0.5, augment=True)
-    st = train(run, tmp_path / "run", data_dir, progress=False)
+    st = train(run, tmp_path / "run", tiny_data_dir, progress=False)
     assert st.step == 40
     # one Euler step from a pair's own noise should now land nearer its plan than the untrained net does
     x0 = torch.from_numpy(pairs["x0"][:16, None].astype(np.float32))
     x1 = torch.from_numpy(pairs["x1"][:16, None])
-    cond = conditions(train_split, pairs["maze_index"][:16])
+    cond = conditions(tiny_train_split, pairs["maze_index"][:16])
     with torch.no_grad():
         err = (x1 - st.ema.eval()(x1, torch.ones(16), cond) - x0).pow(2).mean().item()
     assert err < (x1 - x0).pow(2).mean().item() * 0.9  # a zero net's one step leaves x1 where it is
     # the couplings must match the run's teacher and dataset
     wrong_teacher = replace(run, train=replace(run.train, couplings_teacher="ef" * 32))
     with pytest.raises(ValueError, match="regenerate"):
-        train(wrong_teacher, tmp_path / "run2", data_dir, progress=False)
+        train(wrong_teacher, tmp_path / "run2", tiny_data_dir, progress=False)
     save_couplings(tmp_path / "other.npz", pairs, {"teacher_sha256": "cd" * 32,
                                                   "data": asdict(replace(TINY_DATA, seed=9))})
     wrong_data = replace(run, train=replace(run.train, couplings=str(tmp_path / "other.npz")))
     with pytest.raises(ValueError, match="another dataset"):
-        train(wrong_data, tmp_path / "run3", data_dir, progress=False)
+        train(wrong_data, tmp_path / "run3", tiny_data_dir, progress=False)
 
 
 def test_cli_makes_couplings_from_an_exported_teacher_and_trains_on_them(tmp_path, capsys):
