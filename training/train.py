@@ -281,15 +281,21 @@ def resumed_model_shape(ckpt: Path, store_file: Path | None = None) -> dict:
     return {k: tuple(cfg[k]) if isinstance(cfg[k], list) else cfg[k] for k in SHAPE_FIELDS if k in cfg}
 
 
+def _check_source(path: str, meta: dict, data_cfg: DataConfig, teacher_sha256: str) -> None:
+    """ValueError unless a teacher-made file (reflow couplings, one-step targets)
+    was made on this run's dataset and, when the run names one, by its teacher."""
+    if "data" not in meta or DataConfig.from_dict(meta["data"]) != data_cfg:
+        raise ValueError(f"{path} was made on another dataset ({meta.get('data')}) than this run's")
+    if teacher_sha256 and meta["teacher_sha256"] != teacher_sha256:
+        raise ValueError(f"{path} comes from teacher {meta['teacher_sha256'][:12]}, "
+                         f"not the run's {teacher_sha256[:12]}: regenerate it with that teacher")
+
+
 def coupled_batches(tc: TrainConfig, data_cfg: DataConfig, tr: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """(x0, x1, cond) tensors of a reflow couplings file, checked against the
     run: made on this run's train split, by the teacher it names."""
     pairs, meta = load_couplings(Path(tc.couplings))
-    if "data" not in meta or DataConfig.from_dict(meta["data"]) != data_cfg:
-        raise ValueError(f"{tc.couplings} was made on another dataset ({meta.get('data')}) than this run's")
-    if tc.couplings_teacher and meta["teacher_sha256"] != tc.couplings_teacher:
-        raise ValueError(f"{tc.couplings} comes from teacher {meta['teacher_sha256'][:12]}, "
-                         f"not the run's {tc.couplings_teacher[:12]}: regenerate it with that teacher")
+    _check_source(tc.couplings, meta, data_cfg, tc.couplings_teacher)
     idx = pairs["maze_index"]
     if len(idx) == 0 or idx.min() < 0 or idx.max() >= len(tr["walls"]):
         raise ValueError(f"{tc.couplings}: maze indices outside the train split (or no pairs)")
@@ -302,11 +308,7 @@ def distilled_batches(tc: TrainConfig, data_cfg: DataConfig, tr: dict) -> tuple[
     """(x0, cond, maze indices) of a one-step targets file (training.distill),
     checked against the run: made on this run's train split, by the teacher it names."""
     fixed, meta = load_targets(Path(tc.onestep_targets))
-    if DataConfig.from_dict(meta["data"]) != data_cfg:
-        raise ValueError(f"{tc.onestep_targets} was made on another dataset ({meta.get('data')}) than this run's")
-    if tc.onestep_targets_teacher and meta["teacher_sha256"] != tc.onestep_targets_teacher:
-        raise ValueError(f"{tc.onestep_targets} comes from teacher {meta['teacher_sha256'][:12]}, "
-                         f"not the run's {tc.onestep_targets_teacher[:12]}: regenerate it with that teacher")
+    _check_source(tc.onestep_targets, meta, data_cfg, tc.onestep_targets_teacher)
     idx = fixed["maze_index"].astype(np.int64)
     if idx.min() < 0 or idx.max() >= len(tr["walls"]) or fixed["x0"].shape[1:] != tr["walls"].shape[1:]:
         raise ValueError(f"{tc.onestep_targets}: maze indices or grid size outside the train split")
