@@ -112,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--onestep-loss", choices=ONESTEP_LOSSES, default="mse",
                    help="with --onestep-fraction: MSE of x̂_0 to the ±1 route, or the squared hinge "
                         "relu(1 - y x̂_0)², zero once a cell is past its target (training.onestep)")
+    t.add_argument("--onestep-lean", type=int, default=1, metavar="M",
+                   help="with --onestep-fraction: choose each one-step row's route from the mean x̂_0 over M "
+                        "noises (its own, its negation, then antithetic pairs; training.onestep); 1 = its own")
     t.add_argument("--onestep-targets", type=Path, default=None,
                    help="with --onestep-fraction: fixed routes per maze from `distill` (a teacher's verified "
                         "best-of-K) instead of the route the row's own estimate favours; trains on those mazes only")
@@ -264,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
                                t1_fraction=args.t1_fraction, length_power=args.length_power,
                                onpolicy_fraction=args.onpolicy_fraction, onpolicy_steps=args.onpolicy_steps,
                                onpolicy_loss=args.onpolicy_loss, onestep_fraction=args.onestep_fraction,
-                               onestep_loss=args.onestep_loss,
+                               onestep_loss=args.onestep_loss, onestep_lean=args.onestep_lean,
                                onestep_targets=str(args.onestep_targets or ""),
                                onestep_targets_teacher=targets_teacher,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)

@@ -114,7 +114,9 @@ def train_data_note(card: dict) -> str:
     if train_cfg.get("onestep_fraction"):
         fixed = train_cfg.get("onestep_targets")
         notes.append(f"{train_cfg['onestep_fraction']:.0%} of rows one-step, "
-                     + ("fixed targets from a teacher's verified best-of-K" if fixed else "self-consistent targets"))
+                     + ("fixed targets from a teacher's verified best-of-K" if fixed else "self-consistent targets")
+                     + (f", routes from the mean x̂_0 of {train_cfg['onestep_lean']} noises"
+                        if train_cfg.get("onestep_lean", 1) > 1 else ""))
     return f" ({'; '.join(notes)})" if notes else ""
 
 

@@ -24,6 +24,15 @@ Two losses (``LOSSES``):
     done; the MSE still pulls it back to exactly ±1, which spends the gradient
     on the easy cells (most of the grid) rather than on the cells near zero,
     where the route breaks or gains a branch.
+
+The route can be chosen from a steadier lean (``lean`` = M > 1): the mean of
+the net's x̂_0 over M noises, the row's own x_1, then -x_1, then fresh draws in
+antithetic pairs (x', -x', ...), all without gradient but the first.  The
+row's own x̂_0 follows its noise, and where the net hedges the route nearest it
+is a coin toss between the routes it hedges over; the mean over antithetic
+noises cancels the part of the lean that is odd in the noise, so the route
+taught for a maze moves less with the noise and more with what the net makes
+of the maze.  The loss is still on the row's own x̂_0.
 """
 from __future__ import annotations
 
@@ -39,12 +48,13 @@ LOSSES = ("mse", "hinge")
 
 def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
                  self_cond: bool | None = None, loss: str = "mse",
-                 target: torch.Tensor | None = None) -> torch.Tensor:
+                 target: torch.Tensor | None = None, lean: int = 1) -> torch.Tensor:
     """The error of the net's one-step plan x̂_0 to the shortest route nearest it
     (module docstring).  cond: (B, 3, H, W) mazes; self_cond: whether ``model``
     takes the x̂_0 channel (default: ask the model); loss: one of ``LOSSES``;
     target: fixed (B, 1, H, W) ±1 routes instead (:mod:`training.distill`: the
-    same route whatever the noise)."""
+    same route whatever the noise); lean: how many noises' x̂_0 choose the
+    route (module docstring; 1 = the row's own)."""
     if loss not in LOSSES:
         raise ValueError(f"one-step loss must be one of {LOSSES}, got {loss!r}")
     if cond.dim() != 4 or cond.shape[1] != selfcond.COND:
@@ -52,6 +62,10 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     b, _, h, w = cond.shape
     if target is not None and tuple(target.shape) != (b, 1, h, w):
         raise ValueError(f"target must be (B, 1, H, W) = {(b, 1, h, w)}, got {tuple(target.shape)}")
+    if isinstance(lean, bool) or not isinstance(lean, int) or lean < 1:
+        raise ValueError(f"lean must be an integer >= 1, got {lean!r}")
+    if lean > 1 and target is not None:
+        raise ValueError("lean chooses the row's own route: not with fixed targets")
     x1 = torch.randn((b, 1, h, w), generator=generator).to(cond.device)
     t = torch.ones(b, device=cond.device)
     if self_cond is None:
@@ -59,11 +73,30 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     net_cond = selfcond.condition(cond, None) if self_cond else cond
     x0_hat = flow.x0_estimate(x1, model(x1, t, net_cond).float(), t)
     if target is None:
-        target = belief_targets(cond, x0_hat.detach())
+        belief = x0_hat.detach()
+        if lean > 1:
+            belief = belief + _lean_sum(model, x1, t, net_cond, generator, lean - 1)
+        target = belief_targets(cond, belief / lean)
     target = target.to(device=x0_hat.device, dtype=x0_hat.dtype)
     if loss == "hinge":
         return F.relu(1 - target * x0_hat).pow(2).mean()
     return F.mse_loss(x0_hat, target)
+
+
+@torch.no_grad()
+def _lean_sum(model, x1: torch.Tensor, t: torch.Tensor, net_cond: torch.Tensor,
+              generator: torch.Generator, extra: int) -> torch.Tensor:
+    """The sum of the net's x̂_0 over ``extra`` more noises: -x1, then fresh
+    antithetic pairs (module docstring)."""
+    total = torch.zeros_like(x1)
+    noise = x1
+    for j in range(extra):
+        if j % 2 == 0:
+            noise = -noise
+        else:
+            noise = torch.randn(x1.shape, generator=generator).to(x1.device)
+        total += flow.x0_estimate(noise, model(noise, t, net_cond).float(), t)
+    return total
 
 
 __all__ = ["LOSSES", "onestep_loss"]

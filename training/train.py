@@ -69,6 +69,7 @@ class TrainConfig:
     onestep_loss: str = "mse"  # mse | hinge: the one-step rows' loss (training.onestep)
     onestep_targets: str = ""  # a training.distill targets .npz: fixed routes per maze for every row; "" = each row's own
     onestep_targets_teacher: str = ""  # the sha256 of the teacher those targets must come from ("" = any)
+    onestep_lean: int = 1  # noises whose mean x̂_0 chooses the one-step rows' route (training.onestep); 1 = the row's own
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -107,6 +108,11 @@ class TrainConfig:
             raise ValueError("onestep_targets are the one-step rows' targets: they need onestep_fraction > 0")
         if self.onestep_targets and (self.relabel or self.couplings):
             raise ValueError("onestep_targets bring their own routes: not with relabel or couplings")
+        if isinstance(self.onestep_lean, bool) or not isinstance(self.onestep_lean, int) or self.onestep_lean < 1:
+            raise ValueError(f"onestep_lean must be an integer >= 1, got {self.onestep_lean!r}")
+        if self.onestep_lean > 1 and (not self.onestep_fraction or self.onestep_targets):
+            raise ValueError("onestep_lean chooses the one-step rows' own routes: it needs onestep_fraction > 0 "
+                             "and no onestep_targets")
         if self.onestep_loss != "mse" and not self.onestep_fraction:
             raise ValueError("onestep_loss is the loss of the one-step rows: it needs onestep_fraction > 0")
         if self.onpolicy_loss not in ONPOLICY_LOSSES:
@@ -470,7 +476,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
                                                   self_cond=run.model.self_cond, space=tc.onpolicy_loss) * m
                 if o > m:
                     total = total + onestep_loss(net, cond[m:o], g, self_cond=run.model.self_cond,
-                                                  loss=tc.onestep_loss,
+                                                  loss=tc.onestep_loss, lean=tc.onestep_lean,
                                                   target=x0[m:o] if fixed_targets else None) * (o - m)
                 loss = total / len(x0)
         opt.zero_grad(set_to_none=True)

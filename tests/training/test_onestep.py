@@ -170,3 +170,60 @@ def test_a_one_step_net_exports_as_one_and_is_served_by_name_only(tmp_path):
     with pytest.raises(ServiceError) as err:
         planner.prepare(maze, model="flow-8-1step", steps=2)
     assert err.value.status == 422 and "1..1" in str(err.value)
+
+
+class NoiseFollowing(torch.nn.Module):
+    """A 'net' whose one-step plan x̂_0 = base + gain * x_1 follows its noise."""
+    self_cond = False
+
+    def __init__(self, base, gain):
+        super().__init__()
+        self.base, self.gain = base, gain
+
+    def forward(self, x, t, cond):
+        return x - (self.base + self.gain * x)
+
+
+def test_a_lean_over_antithetic_noises_teaches_the_route_of_the_mean_not_of_the_noise():
+    # a little nearer the top route on average, but the noise swings each row's own estimate
+    base = (0.55 * (_mask(ALONG_TOP) + 1) / 2 + 0.45 * (_mask(ALONG_BOTTOM) + 1) / 2) * 2 - 1
+    net = NoiseFollowing(base, 0.5)
+    own_top, lean_top = 0, 0
+    for seed in range(12):
+        x1 = torch.randn((1, 1, 4, 4), generator=torch.Generator().manual_seed(seed))
+        plan = base + 0.5 * x1
+        top = float(torch.nn.functional.mse_loss(plan, _mask(ALONG_TOP)))
+        own = float(onestep_loss(net, ROOM, torch.Generator().manual_seed(seed)))
+        lean = float(onestep_loss(net, ROOM, torch.Generator().manual_seed(seed), lean=2))
+        # the loss is always on the row's own estimate; only the route it is scored against changes
+        assert lean == pytest.approx(top, rel=1e-5)
+        own_top += own == pytest.approx(top, rel=1e-5)
+        lean_top += lean == pytest.approx(top, rel=1e-5)
+    assert lean_top == 12 and own_top < 12  # its own estimate picks another route for some noises
+
+
+def test_a_lean_of_more_noises_draws_fresh_pairs_and_bad_leans_are_refused():
+    net = NoiseFollowing(_mask(ALONG_TOP), 0.1)
+    for lean in (2, 3, 4):  # a clear lean: every mean picks the top route
+        loss = onestep_loss(net, ROOM, torch.Generator().manual_seed(1), lean=lean)
+        x1 = torch.randn((1, 1, 4, 4), generator=torch.Generator().manual_seed(1))
+        assert float(loss) == pytest.approx(float(torch.nn.functional.mse_loss(
+            _mask(ALONG_TOP) + 0.1 * x1, _mask(ALONG_TOP))), rel=1e-5)
+    g2, g3 = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
+    onestep_loss(net, ROOM, g2, lean=2)
+    onestep_loss(net, ROOM, g3, lean=3)
+    assert not torch.equal(torch.randn(3, generator=g2), torch.randn(3, generator=g3))  # 3: one fresh draw
+    for bad in (0, -1, True, 1.5):
+        with pytest.raises(ValueError, match="lean"):
+            onestep_loss(net, ROOM, torch.Generator(), lean=bad)
+    with pytest.raises(ValueError, match="fixed targets"):
+        onestep_loss(net, ROOM, torch.Generator(), lean=2, target=_mask(ALONG_TOP))
+    for bad in (dict(kind="flow", onestep_lean=2), dict(kind="flow", onestep_fraction=1.0, onestep_lean=0),
+                dict(kind="flow", onestep_fraction=1.0, onestep_lean=2, onestep_targets="t.npz")):
+        with pytest.raises(ValueError, match="onestep_lean"):
+            TrainConfig(**bad)
+    assert TrainConfig(kind="flow", onestep_fraction=1.0, onestep_lean=2).onestep_lean == 2
+    data = {"size": 4, "n_train": 8, "n_eval": 4, "min_length": 1, "density": [0.3, 0.3], "seed": 0}
+    note = train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0, "onestep_lean": 2}}})
+    assert "mean x̂_0 of 2 noises" in note
+    assert "noises" not in train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0}}})
