@@ -99,6 +99,10 @@ def main(argv=None) -> None:
         "Latency: one request (one maze: K rows in one batch, S steps, then the verifier), in process, no HTTP, "
         f"median of {args.repeats}\n",
     ]
+    members = int((card.get("ensemble") or {}).get("calls_per_step", 1))
+    if members > 1:
+        lines.append(f"Ensemble: `{card['name']}` is the mean output of {members} nets (`training.ensemble`): "
+                     f"one planner call is {members} member calls\n")
     entry = card.get("guidance")
     if entry:
         lines.append(f"Guidance: `{card['name']}` is autoguided (w = {entry['weight']:g}, runs of "

@@ -133,7 +133,9 @@ def main() -> None:
             label = (f" (guided, w = {entry['weight']:g})" if args.steps >= guide_min_steps(entry)
                       else f" (not guided: its guide starts at {guide_min_steps(entry)} steps)")
         if kind == "flow":
-            label += f" [{sampler_for(kind, module).name}, {calls_per_run(kind, module, args.steps)} planner calls]"
+            members = int((card.get("ensemble") or {}).get("calls_per_step", 1))
+            each = f" of {members} member calls each" if members > 1 else ""
+            label += f" [{sampler_for(kind, module).name}, {calls_per_run(kind, module, args.steps)} planner calls{each}]"
         print(f"{spec}{label}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
               f"LR {row['length_ratio'] or float('nan'):.3f} BR {row['branch_rate']:.2f} %, "
               f"{int((~valid).sum())} invalid")

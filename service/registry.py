@@ -55,10 +55,15 @@ class LoadedModel:
         return min(int(self.card["max_steps"]), self.sampler.max_steps)
 
     def public_card(self) -> dict:
-        """The card without the (long) training history, plus ``default``."""
+        """The card without the (long) training histories, plus ``default``."""
         card = dict(self.card)
         if isinstance(card.get("training"), dict):
             card["training"] = {k: v for k, v in card["training"].items() if k != "history"}
+        if isinstance(card.get("ensemble"), dict):  # and the members' (training.ensemble)
+            card["ensemble"] = dict(card["ensemble"], members=[
+                dict(m, training={k: v for k, v in m["training"].items() if k != "history"})
+                if isinstance(m, dict) and isinstance(m.get("training"), dict) else m
+                for m in card["ensemble"].get("members") or []])
         return dict(card, default=self.is_default)
 
 

@@ -1,4 +1,4 @@
-"""``python -m training {data,train,reflow,distill,eval,export,soup,guide,shift,curves} ...`` — see README."""
+"""``python -m training {data,train,reflow,distill,eval,export,soup,ensemble,guide,shift,curves} ...`` — see README."""
 from __future__ import annotations
 
 import argparse
@@ -198,6 +198,17 @@ def main(argv: list[str] | None = None) -> int:
                     help="run checkpoints (runs/NAME/last.pt) or exported models (card beside them), one architecture")
     sp.add_argument("--out", type=Path, required=True, help="the soup's checkpoint, e.g. runs/soup/last.pt")
 
+    en = sub.add_parser("ensemble", help="export the mean output of several exported nets as one model (training.ensemble)")
+    en.add_argument("sources", type=Path, nargs="+", help="exported models (.pt, card beside each) of one kind, size and input")
+    en.add_argument("--name", required=True, help="store name of the ensemble, e.g. flow-32")
+    en.add_argument("--store", type=Path, default=Path("model_store"))
+    en.add_argument("--labels", nargs="+", default=None,
+                    help="where each source came from, one per source, for the card (default: the paths)")
+    en.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the card on the first N eval mazes (default all)")
+    en.add_argument("--storage", choices=sorted(exported.STORAGE), default=exported.DEFAULT_STORAGE,
+                    help="dtype the weights are stored in (loaded back as float32; genplanner.exported)")
+    _common(en)
+
     gd = sub.add_parser("guide", help="give an exported planner an autoguidance guide (training.guide)")
     gd.add_argument("name", help="the planner in --store, e.g. flow-48")
     gd.add_argument("--guide", type=Path, default=None,
@@ -309,6 +320,19 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, FileNotFoundError) as e:
             ap.error(str(e))
         print(f"{args.out}: mean of {len(args.sources)} nets, {sd['cpu_seconds'] / 3600:.2f} CPU-h in all")
+        return 0
+
+    if args.cmd == "ensemble":
+        from .ensemble import build
+        try:
+            out = build(args.sources, args.store, args.name, args.data_dir, eval_mazes=args.eval_mazes,
+                        storage=args.storage, labels=args.labels)
+        except ValueError as e:
+            ap.error(str(e))
+        card = json.loads(out.with_suffix(".json").read_text())
+        print(f"{out}: mean of {len(args.sources)} nets, validity {card['eval']['validity']:.1f}% single-path "
+              f"{card['eval']['single_path']:.1f}% ({card['eval']['n']} mazes, {card['default_steps']} steps), "
+              f"{card['training']['cpu_hours']:.2f} CPU-h in all")
         return 0
 
     if args.cmd == "guide":

@@ -36,20 +36,36 @@ def render(store: Path, names: list[str] | None = None) -> str:
             continue
         tr = card.get("training") or {}
         threads = tr.get("threads") or 1
-        parents = [f"`{h['init_from']}`" + (f" ({h['grown_blocks']} blocks grown, identity at first)"
-                                            if h.get("grown_blocks") else "")
-                   + (" (x̂_0 input gained, zero weight at first)" if h.get("gained_self_cond") else "")
-                   for h in tr.get("history") or [] if "init_from" in h]
-        out += [f"## {name}", "",
-                f"{tr.get('steps', '?')} steps, {tr.get('cpu_hours', '?')} CPU-hours"
-                + (f"; curriculum: started from {parents[0]}" if parents else "")
-                + "".join(f"; then from {p}, step count from 0 again" for p in parents[1:]), "",
-                "| step | CPU-hours | loss | validity % | single-path % |", "|---|---|---|---|---|"]
-        for h in curve_rows(card):
-            out.append(f"| {h['step']} | {h.get('cpu_seconds', h['seconds'] * threads) / 3600:.3f} | {h.get('loss', float('nan')):.4f} "
-                       f"| {h['validity']:.1f} | {h['single_path']:.1f} |")
+        members = (card.get("ensemble") or {}).get("members") or []
+        if members:  # an ensemble (training.ensemble): its members' curves, one table each
+            out += [f"## {name}", "", f"an ensemble of {len(members)} nets (the mean of their outputs), "
+                    f"{tr.get('cpu_hours', '?')} CPU-hours in all (shared training counted once)", ""]
+            for i, m in enumerate(members, 1):
+                out += _header(f"Member {i} (`{m.get('source', '?')}`): ", m.get("training") or {})
+                out += _table(m, (m.get("training") or {}).get("threads") or threads)
+                out.append("")
+            continue
+        out += [f"## {name}", ""] + _header("", tr)
+        out += _table(card, threads)
         out.append("")
     return "\n".join(out)
+
+
+def _header(prefix: str, tr: dict) -> list[str]:
+    """A curve's heading line (steps, CPU-hours, curriculum parents) and its table head."""
+    parents = [f"`{h['init_from']}`" + (f" ({h['grown_blocks']} blocks grown, identity at first)"
+                                        if h.get("grown_blocks") else "")
+               + (" (x̂_0 input gained, zero weight at first)" if h.get("gained_self_cond") else "")
+               for h in tr.get("history") or [] if "init_from" in h]
+    return [prefix + f"{tr.get('steps', '?')} steps, {tr.get('cpu_hours', '?')} CPU-hours"
+            + (f"; curriculum: started from {parents[0]}" if parents else "")
+            + "".join(f"; then from {p}, step count from 0 again" for p in parents[1:]), "",
+            "| step | CPU-hours | loss | validity % | single-path % |", "|---|---|---|---|---|"]
+
+
+def _table(card: dict, threads: int) -> list[str]:
+    return [f"| {h['step']} | {h.get('cpu_seconds', h['seconds'] * threads) / 3600:.3f} | {h.get('loss', float('nan')):.4f} "
+            f"| {h['validity']:.1f} | {h['single_path']:.1f} |" for h in curve_rows(card)]
 
 
 def write(store: Path, out: Path, names: list[str] | None = None) -> Path:

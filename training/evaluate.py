@@ -24,6 +24,7 @@ from genplanner.symmetry import from_candidates, to_candidates
 from genplanner.verifier import best_of
 
 from .data import TABLE1, DataConfig, beyond_table1, ensure_dataset, generate_split, table1_config
+from .ensemble import member_calls
 from .predict import conditions, predict, score
 
 # The paper's numbers: validity %, single-path %, length ratio, branch-rate %.
@@ -62,9 +63,12 @@ def guidance_note(card: dict, steps: int | None = None) -> str:
     """' (autoguided, w = 2: ...)' for a guided planner sampled with ``steps``
     steps, else '' (no guide, or a run too short for it: ``min_steps``); then
     ' (Euler time shift s = ...)' for a card with a time shift (``training.shift``),
+    ' (ensemble: ...)' first for an ensemble (``training.ensemble``),
     and ' (Heun sampler: ...)' for a flow card that names heun."""
     shift = card_time_shift(card)
-    note = _guide_note(card, steps) + (f" (Euler time shift s = {shift:g})" if shift != 1.0 else "")
+    k = member_calls(card)
+    note = (f" (ensemble: mean output of {k} nets, {k} network calls per planner call)" if k > 1 else "")
+    note += _guide_note(card, steps) + (f" (Euler time shift s = {shift:g})" if shift != 1.0 else "")
     if card.get("kind") == "flow" and card_sampler(card) == "heun":
         calls = f"{2 * steps - 1} network calls" if steps else "2 S - 1 network calls for S steps"
         note += f" (Heun sampler: {calls})"
@@ -83,7 +87,7 @@ def _guide_note(card: dict, steps: int | None) -> str:
     where = "per step" if (lo, hi) == FULL else f"per step with t in [{lo:g}, {hi:g}], 1 elsewhere"
     guide = f", guide: {guide_steps:,}-step net" if guide_steps else ""
     runs = f"; runs of {min_steps}+ steps only" if min_steps > 1 else ""
-    return f" (autoguided, w = {entry['weight']:g}{guide}; 2 network calls {where}{runs})"
+    return f" (autoguided, w = {entry['weight']:g}{guide}; {member_calls(card) + 1} network calls {where}{runs})"
 
 
 _load_model = load_model  # run_eval's own load_model fixes the guidance setting
@@ -92,13 +96,25 @@ _load_model = load_model  # run_eval's own load_model fixes the guidance setting
 def train_data_note(card: dict) -> str:
     """'' for a model trained on Table 1's data as it is, else a note: how many train
     mazes it saw, and whether its (last) run drew random dihedral transforms of them
-    (``--augment``: still Table 1's mazes, but not the paper's protocol)."""
-    d = DataConfig.from_dict(card["config"]["data"])
+    (``--augment``: still Table 1's mazes, but not the paper's protocol).  For an
+    ensemble (``training.ensemble``), each member's note where they differ."""
+    members = (card.get("ensemble") or {}).get("members")
+    if members:
+        notes = [_config_note(m["config"]) for m in members]
+        if len(set(notes)) == 1:
+            return f" ({notes[0]})" if notes[0] else ""
+        return " (" + "; ".join(f"member {i}: {n or 'Table 1 data'}" for i, n in enumerate(notes, 1)) + ")"
+    note = _config_note(card["config"])
+    return f" ({note})" if note else ""
+
+
+def _config_note(config: dict) -> str:
+    d = DataConfig.from_dict(config["data"])
     notes = []
     if beyond_table1(d):
         base = TABLE1.get(d.size, {}).get("n_train")
         notes.append(f"{d.n_train:,} train mazes" + (f", Table 1: {base:,}" if base else ""))
-    train_cfg = card["config"].get("train", {})
+    train_cfg = config.get("train", {})
     if train_cfg.get("augment"):
         notes.append("dihedral augmentation" + (", relabelled by A*" if train_cfg.get("relabel") else ""))
     if train_cfg.get("diff_weighting", "uniform") != "uniform":
@@ -117,7 +133,7 @@ def train_data_note(card: dict) -> str:
                      + ("fixed targets from a teacher's verified best-of-K" if fixed else "self-consistent targets")
                      + (f", routes from the mean x̂_0 of {train_cfg['onestep_lean']} noises"
                         if train_cfg.get("onestep_lean", 1) > 1 else ""))
-    return f" ({'; '.join(notes)})" if notes else ""
+    return "; ".join(notes)
 
 
 def _fmt(v, digits=2):

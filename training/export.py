@@ -77,9 +77,6 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
     model.eval()
     scripted = torch.jit.script(model)
     store.mkdir(parents=True, exist_ok=True)
-    out = store / f"{name}.pt"
-    # write model and card under temporary names, then rename both, so a
-    # service never sees a new model beside an old card (sha256 mismatch)
     tmp_model = store / f".{name}.pt.tmp"
     exported.save(scripted, tmp_model, storage)
     sampler = SAMPLERS[kind]
@@ -108,15 +105,29 @@ def export(ckpt_path: Path, store: Path, data_dir: Path, name: str | None = None
                      **({"soup": sd["soup"]} if "soup" in sd else {})},
         "data_seed": run.data.seed,
         "eval": dict(metrics, steps=default_steps, split="eval", seed=0),
-        "latency_ms_per_call": {"batch_1": round(call_latency_ms(loaded, size, 1), 2),
-                                "batch_64": round(call_latency_ms(loaded, size, 64), 2),
-                                "threads": torch.get_num_threads()},
         **({"one_step": True} if one_step else {}),
-        "sha256": sha256(tmp_model),
-        "torch_version": torch.__version__,
-        "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **file_fields(loaded, size, tmp_model),
     }
-    tmp_card = store / f".{name}.json.tmp"
+    return publish(store, name, tmp_model, card)
+
+
+def file_fields(module, size: int, model_file: Path) -> dict:
+    """The card fields that describe the exported file itself: its per-call
+    latency here, sha256, torch version and export time."""
+    return {"latency_ms_per_call": {"batch_1": round(call_latency_ms(module, size, 1), 2),
+                                    "batch_64": round(call_latency_ms(module, size, 64), 2),
+                                    "threads": torch.get_num_threads()},
+            "sha256": sha256(model_file),
+            "torch_version": torch.__version__,
+            "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def publish(store: Path, name: str, tmp_model: Path, card: dict) -> Path:
+    """Move a model written under a temporary name to ``store/name.pt`` with its
+    card: both are written first and then renamed, so a service never sees a new
+    model beside an old card (sha256 mismatch)."""
+    out = Path(store) / f"{name}.pt"
+    tmp_card = Path(store) / f".{name}.json.tmp"
     tmp_card.write_text(json.dumps(card, indent=2) + "\n")
     tmp_model.replace(out)
     tmp_card.replace(out.with_suffix(".json"))

@@ -26,6 +26,7 @@ from genplanner.guidance import FULL, check_interval, check_min_steps, load_plan
 from genplanner.metrics import summarize
 
 from .data import DataConfig, ensure_dataset
+from .ensemble import member_calls
 from .export import call_latency_ms, sha256, write_card
 from .predict import predict, score
 
@@ -73,7 +74,8 @@ def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Pat
              "guide_parameters": guide_card.get("parameters"),
              "guide_steps": guide_card.get("training", {}).get("steps"),
              "guide_source": source or str(guide_src),
-             "network_calls_per_step": 2}  # in a guided step; steps outside the interval cost 1
+             # in a guided step (an ensemble planner's K member calls + the guide); steps outside the interval cost K
+             "network_calls_per_step": member_calls(card) + 1}
     card["guidance"] = entry
     # a time shift's score was measured without this guide; the entry's own eval
     # below samples on the card's shift (load_planner), so it is the one to read

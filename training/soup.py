@@ -16,46 +16,13 @@ row naming them and their (step, cpu_seconds), so a later soup can tell.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
 
 import torch
 
+from .lineage import common_prefix, lineage_cost
 from .train import RunConfig, load_parent
-
-
-def _common_prefix(histories: list[list[dict]]) -> list[dict]:
-    prefix = []
-    for rows in zip(*histories):
-        if any(r != rows[0] for r in rows[1:]):
-            break
-        prefix.append(rows[0])
-    return prefix
-
-
-def _lineage_cost(parts: list[dict], key: str) -> float:
-    """What the sources cost together (``key``: ``cpu_seconds`` or ``seconds``),
-    each stretch of training once.  A run's history starts with its parent's, so
-    the histories form a tree; each source adds what it spent after the deepest
-    history row it shares with a source counted before it.  Shorter histories go
-    first, so an ancestor among the sources is counted by its own exact count
-    (the rows are rounded to 0.1 s), and so are the runs trained on from it."""
-    known: dict[tuple, float] = {}  # history prefix -> cost at its last row
-    total = 0.0
-    for p in sorted(parts, key=lambda p: len(p["history"])):
-        rows = tuple(json.dumps(r, sort_keys=True) for r in p["history"])
-        base = next((known[rows[:i]] for i in range(len(rows), 0, -1) if rows[:i] in known), 0.0)
-        total += max(0.0, float(p[key]) - base)
-        cost = 0.0
-        for i, row in enumerate(p["history"], 1):
-            if rows[:i] in known:
-                cost = known[rows[:i]]
-            elif "init_from" not in row:  # an init row marks where the parent ended: its cost, already known
-                cost = float(row.get(key, cost))
-            known.setdefault(rows[:i], cost)
-        known[rows] = float(p[key])
-    return total
 
 
 def _fingerprint(step, cpu_seconds) -> tuple[int, float]:
@@ -97,12 +64,12 @@ def soup(sources: list[Path]) -> dict:
             weights[k] = (sum(p["weights"][k].double() for p in parts) / len(parts)).to(torch.float32)
         else:
             weights[k] = v.clone()
-    prefix = _common_prefix([p["history"] for p in parts])
+    prefix = common_prefix([p["history"] for p in parts])
     # a source another one already contains is paid for there
     contains = [_members(q) for q in parts]
     paid = [p for i, p in enumerate(parts)
             if not any(i != j and _fingerprint(p["step"], p["cpu_seconds"]) in c for j, c in enumerate(contains))]
-    totals = {key: _lineage_cost(paid, key) for key in ("cpu_seconds", "seconds")}
+    totals = {key: lineage_cost(paid, key) for key in ("cpu_seconds", "seconds")}
     members = [{"source": str(s), "step": p["step"], "cpu_seconds": round(p["cpu_seconds"], 1)}
                for s, p in zip(sources, parts)]
     history = prefix + [{"soup_of": [str(s) for s in sources],

@@ -243,8 +243,12 @@ def prior_cpu_seconds(saved: dict) -> float:
 
 
 def load_weights_from_store(store_file: Path) -> tuple[dict, dict]:
-    """(state_dict, card) of an exported TorchScript model."""
+    """(state_dict, card) of an exported TorchScript model; ValueError for an
+    ensemble (``training.ensemble``): it is several nets, not one to train on."""
     card = json.loads(store_file.with_suffix(".json").read_text())
+    if "ensemble" in card:
+        raise ValueError(f"{store_file} is an ensemble of {card['ensemble'].get('calls_per_step', 'several')} nets; "
+                         f"train on from one of its members instead")
     weights = exported.load(store_file).state_dict()
     # TorchScript keeps non-persistent buffers (UNet.cond_keep, rebuilt from the config) in its state_dict
     return {k: v for k, v in weights.items() if k != "cond_keep"}, card

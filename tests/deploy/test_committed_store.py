@@ -49,6 +49,10 @@ def test_card_matches_the_model(name, registry):
     assert (STORE / f"{name}.pt").stat().st_size < 50 * 2**20
     planner = m.module.good if card.get("guidance") else m.module
     assert card["parameters"] == sum(p.numel() for p in planner.parameters())
+    if card.get("ensemble"):  # an output-space ensemble (training.ensemble): one member call per listed member
+        members = card["ensemble"]["members"]
+        assert planner.n_members == card["ensemble"]["calls_per_step"] == len(members) >= 2
+        assert [sum(p.numel() for p in m.parameters()) for _, m in planner.members.named_children()] == [m["parameters"] for m in members]
     # a self-conditioned card is a net that takes x̂_0 (genplanner.selfcond), and only then
     assert selfcond.wants(planner) == bool(card["config"]["model"].get("self_cond", False))
     assert card["training"]["steps"] > 0 and card["eval"]["n"] > 0
