@@ -34,6 +34,7 @@ from genplanner.samplers import sample  # noqa: E402
 from genplanner.symmetry import from_candidates, to_candidates  # noqa: E402
 from genplanner.verifier import best_of  # noqa: E402
 from training.data import generate_split, table1_config  # noqa: E402
+from training.ensemble import member_calls  # noqa: E402
 from training.evaluate import evaluate  # noqa: E402
 from training.predict import conditions  # noqa: E402
 
@@ -99,7 +100,7 @@ def main(argv=None) -> None:
         "Latency: one request (one maze: K rows in one batch, S steps, then the verifier), in process, no HTTP, "
         f"median of {args.repeats}\n",
     ]
-    members = int((card.get("ensemble") or {}).get("calls_per_step", 1))
+    members = member_calls(card)
     if members > 1:
         lines.append(f"Ensemble: `{card['name']}` is the mean output of {members} nets (`training.ensemble`): "
                      f"one planner call is {members} member calls\n")

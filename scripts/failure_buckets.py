@@ -34,6 +34,7 @@ from genplanner.guidance import guide_entry, guide_min_steps, guided, with_sampl
 from genplanner.metrics import summarize  # noqa: E402
 from genplanner.samplers import FLOW_SAMPLERS, calls_per_run, sampler_for  # noqa: E402
 from training.data import generate_split, table1_config  # noqa: E402
+from training.ensemble import member_calls  # noqa: E402
 from training.predict import predict, score  # noqa: E402
 
 EDGES = (30, 45, 60)  # bucket edges in A* moves: < 30, 30-44, 45-59, >= 60
@@ -133,7 +134,7 @@ def main() -> None:
             label = (f" (guided, w = {entry['weight']:g})" if args.steps >= guide_min_steps(entry)
                       else f" (not guided: its guide starts at {guide_min_steps(entry)} steps)")
         if kind == "flow":
-            members = int((card.get("ensemble") or {}).get("calls_per_step", 1))
+            members = member_calls(card)
             each = f" of {members} member calls each" if members > 1 else ""
             label += f" [{sampler_for(kind, module).name}, {calls_per_run(kind, module, args.steps)} planner calls{each}]"
         print(f"{spec}{label}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "

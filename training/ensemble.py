@@ -27,6 +27,7 @@ from pathlib import Path
 import torch
 
 from genplanner import exported
+from genplanner.guidance import with_sampling
 from genplanner.metrics import summarize
 from genplanner.nn.ensemble import Ensemble
 
@@ -98,12 +99,8 @@ def build(sources: list[Path], store: Path, name: str, data_dir: Path, eval_maze
 
         first = cards[0]
         kind, size, steps = first["kind"], int(first["grid_size"]), int(first["default_steps"])
-        model = exported.load(tmp_model)  # scored as every reader will load it
+        model = with_sampling(exported.load(tmp_model), first)  # scored as every reader will load it
         ev = ensure_dataset(DataConfig.from_dict(first["config"]["data"]), data_dir)["eval"]
-        if first.get("time_shift"):
-            model.time_shift = float(first["time_shift"])
-        if kind == "flow" and first.get("sampler", "euler") != "euler":
-            model.flow_sampler = first["sampler"]
         metrics = summarize(score(ev, predict(kind, model, ev, n=eval_mazes, steps=steps)))
 
         parts = [{"history": c["training"].get("history", []), "cpu_seconds": prior_cpu_seconds(c),
