@@ -115,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--onestep-lean", type=int, default=1, metavar="M",
                    help="with --onestep-fraction: choose each one-step row's route from the mean x̂_0 over M "
                         "noises (its own, its negation, then antithetic pairs; training.onestep); 1 = its own")
+    t.add_argument("--onestep-fail-weight", type=float, default=1.0, metavar="W",
+                   help="with --onestep-fraction: a one-step row whose own plan is not single-path counts W times "
+                        "(training.onestep); 1 = every row alike")
     t.add_argument("--onestep-targets", type=Path, default=None,
                    help="with --onestep-fraction: fixed routes per maze from `distill` (a teacher's verified "
                         "best-of-K) instead of the route the row's own estimate favours; trains on those mazes only")
@@ -279,6 +282,7 @@ def main(argv: list[str] | None = None) -> int:
                                onpolicy_fraction=args.onpolicy_fraction, onpolicy_steps=args.onpolicy_steps,
                                onpolicy_loss=args.onpolicy_loss, onestep_fraction=args.onestep_fraction,
                                onestep_loss=args.onestep_loss, onestep_lean=args.onestep_lean,
+                               onestep_fail_weight=args.onestep_fail_weight,
                                onestep_targets=str(args.onestep_targets or ""),
                                onestep_targets_teacher=targets_teacher,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)

@@ -132,7 +132,9 @@ def _config_note(config: dict) -> str:
         notes.append(f"{train_cfg['onestep_fraction']:.0%} of rows one-step, "
                      + ("fixed targets from a teacher's verified best-of-K" if fixed else "self-consistent targets")
                      + (f", routes from the mean x̂_0 of {train_cfg['onestep_lean']} noises"
-                        if train_cfg.get("onestep_lean", 1) > 1 else ""))
+                        if train_cfg.get("onestep_lean", 1) > 1 else "")
+                     + (f", rows whose plan is not single-path weighted ×{train_cfg['onestep_fail_weight']:g}"
+                        if train_cfg.get("onestep_fail_weight", 1) != 1 else ""))
     return "; ".join(notes)
 
 

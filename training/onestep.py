@@ -40,6 +40,8 @@ import torch
 import torch.nn.functional as F
 
 from genplanner import flow, selfcond
+from genplanner.maze import Maze
+from genplanner.metrics import evaluate_plan
 
 from .onpolicy import belief_targets
 
@@ -48,13 +50,15 @@ LOSSES = ("mse", "hinge")
 
 def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
                  self_cond: bool | None = None, loss: str = "mse",
-                 target: torch.Tensor | None = None, lean: int = 1) -> torch.Tensor:
+                 target: torch.Tensor | None = None, lean: int = 1,
+                 fail_weight: float = 1.0) -> torch.Tensor:
     """The error of the net's one-step plan x̂_0 to the shortest route nearest it
     (module docstring).  cond: (B, 3, H, W) mazes; self_cond: whether ``model``
     takes the x̂_0 channel (default: ask the model); loss: one of ``LOSSES``;
     target: fixed (B, 1, H, W) ±1 routes instead (:mod:`training.distill`: the
     same route whatever the noise); lean: how many noises' x̂_0 choose the
-    route (module docstring; 1 = the row's own)."""
+    route (module docstring; 1 = the row's own); fail_weight: the weight of a
+    row whose own plan is not single-path (module docstring; 1 = all equal)."""
     if loss not in LOSSES:
         raise ValueError(f"one-step loss must be one of {LOSSES}, got {loss!r}")
     if cond.dim() != 4 or cond.shape[1] != selfcond.COND:
@@ -66,6 +70,8 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         raise ValueError(f"lean must be an integer >= 1, got {lean!r}")
     if lean > 1 and target is not None:
         raise ValueError("lean chooses the row's own route: not with fixed targets")
+    if isinstance(fail_weight, bool) or not isinstance(fail_weight, (int, float)) or not fail_weight >= 1:
+        raise ValueError(f"fail_weight must be a number >= 1, got {fail_weight!r}")
     x1 = torch.randn((b, 1, h, w), generator=generator).to(cond.device)
     t = torch.ones(b, device=cond.device)
     if self_cond is None:
@@ -79,8 +85,23 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         target = belief_targets(cond, belief / lean)
     target = target.to(device=x0_hat.device, dtype=x0_hat.dtype)
     if loss == "hinge":
-        return F.relu(1 - target * x0_hat).pow(2).mean()
-    return F.mse_loss(x0_hat, target)
+        per_cell = F.relu(1 - target * x0_hat).pow(2)
+    else:
+        per_cell = (x0_hat - target).pow(2)
+    if fail_weight == 1:
+        return per_cell.mean()
+    weights = failing_rows(cond, x0_hat).to(per_cell.device) * (fail_weight - 1) + 1
+    return (per_cell.mean(dim=(1, 2, 3)) * weights).sum() / weights.sum()
+
+
+@torch.no_grad()
+def failing_rows(cond: torch.Tensor, plan: torch.Tensor) -> torch.Tensor:
+    """(B,) float, 1 where the plan (thresholded at 0, as served) of a maze of
+    cond is not single-path by ``genplanner.metrics``, else 0."""
+    c = cond[:, :3].detach().cpu().numpy() > 0.5
+    p = plan.detach().float().cpu().numpy()[:, 0]
+    fails = [not evaluate_plan(Maze.from_masks(*c[i]), p[i]).single_path for i in range(len(p))]
+    return torch.tensor(fails, dtype=torch.float32)
 
 
 @torch.no_grad()
@@ -99,4 +120,4 @@ def _lean_sum(model, x1: torch.Tensor, t: torch.Tensor, net_cond: torch.Tensor,
     return total
 
 
-__all__ = ["LOSSES", "onestep_loss"]
+__all__ = ["LOSSES", "failing_rows", "onestep_loss"]

@@ -70,6 +70,7 @@ class TrainConfig:
     onestep_targets: str = ""  # a training.distill targets .npz: fixed routes per maze for every row; "" = each row's own
     onestep_targets_teacher: str = ""  # the sha256 of the teacher those targets must come from ("" = any)
     onestep_lean: int = 1  # noises whose mean x̂_0 chooses the one-step rows' route (training.onestep); 1 = the row's own
+    onestep_fail_weight: float = 1.0  # weight of a one-step row whose own plan is not single-path (training.onestep)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -113,6 +114,11 @@ class TrainConfig:
         if self.onestep_lean > 1 and (not self.onestep_fraction or self.onestep_targets):
             raise ValueError("onestep_lean chooses the one-step rows' own routes: it needs onestep_fraction > 0 "
                              "and no onestep_targets")
+        if (isinstance(self.onestep_fail_weight, bool) or not isinstance(self.onestep_fail_weight, (int, float))
+                or not self.onestep_fail_weight >= 1):
+            raise ValueError(f"onestep_fail_weight must be a number >= 1, got {self.onestep_fail_weight!r}")
+        if self.onestep_fail_weight != 1 and not self.onestep_fraction:
+            raise ValueError("onestep_fail_weight weights the one-step rows: it needs onestep_fraction > 0")
         if self.onestep_loss != "mse" and not self.onestep_fraction:
             raise ValueError("onestep_loss is the loss of the one-step rows: it needs onestep_fraction > 0")
         if self.onpolicy_loss not in ONPOLICY_LOSSES:
@@ -481,6 +487,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
                 if o > m:
                     total = total + onestep_loss(net, cond[m:o], g, self_cond=run.model.self_cond,
                                                   loss=tc.onestep_loss, lean=tc.onestep_lean,
+                                                  fail_weight=tc.onestep_fail_weight,
                                                   target=x0[m:o] if fixed_targets else None) * (o - m)
                 loss = total / len(x0)
         opt.zero_grad(set_to_none=True)

@@ -11,7 +11,7 @@ from genplanner.astar import astar, route_mask
 from genplanner.nn.unet import UNet, UNetConfig
 from training.data import ensure_dataset
 from training.evaluate import train_data_note
-from training.onestep import onestep_loss
+from training.onestep import failing_rows, onestep_loss
 from training.predict import conditions
 from training.train import TrainConfig, onestep_rows, onpolicy_rows, train, trains_only_t1
 from tiny_run import TINY_DATA, tiny_run
@@ -227,3 +227,81 @@ def test_a_lean_of_more_noises_draws_fresh_pairs_and_bad_leans_are_refused():
     note = train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0, "onestep_lean": 2}}})
     assert "mean x̂_0 of 2 noises" in note
     assert "noises" not in train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0}}})
+
+
+def _room_plans():
+    """Two copies of ROOM: one plan committed to the top route, one with a stub off it."""
+    clean = _mask(ALONG_TOP)
+    stub = clean.clone()
+    stub[0, 0, 1, 2] = 1  # a cell beside the route: a spur, so not single-path
+    return ROOM.repeat(2, 1, 1, 1), torch.cat([clean, stub])
+
+
+def test_failing_rows_are_the_plans_that_are_not_single_path():
+    cond, plans = _room_plans()
+    assert failing_rows(cond, plans).tolist() == [0.0, 1.0]
+    broken = _mask(ALONG_TOP)
+    broken[0, 0, 0, 2] = -1  # a gap: no route at all
+    assert failing_rows(ROOM, broken).tolist() == [1.0]
+    assert failing_rows(ROOM, _mask(ALONG_BOTTOM)).tolist() == [0.0]  # any shortest route passes
+
+
+def test_a_fail_weight_weights_the_failing_rows_losses():
+    cond, plans = _room_plans()
+    net = Fixed(plans)
+    # the clean row has no loss; the stub row's is one cell of 16 at (1 + 1)² in both losses
+    for loss in ("mse", "hinge"):
+        plain = float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss=loss))
+        assert plain == pytest.approx((0 + 4 / 16) / 2)
+        assert float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss=loss,
+                                  fail_weight=1.0)) == pytest.approx(plain)
+        for w in (3, 10.0):
+            weighted = float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss=loss, fail_weight=w))
+            assert weighted == pytest.approx(w * 4 / 16 / (1 + w))
+    # all rows passing: weights cancel, the loss is the plain mean
+    clean = torch.cat([_mask(ALONG_TOP), _mask(ALONG_BOTTOM)])
+    net = NoiseFollowing(clean * 0.5, 0.0)  # x̂_0 = ±0.5: single-path, but short of the hinge's margin
+    plain = float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss="hinge"))
+    assert plain > 0
+    assert float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss="hinge",
+                              fail_weight=5)) == pytest.approx(plain)
+
+
+def test_a_fail_weight_gives_no_gradient_through_the_weights_and_bad_weights_are_refused():
+    cond, plans = _room_plans()
+    plan = plans.clone().requires_grad_(True)
+
+    class Leaf(torch.nn.Module):
+        self_cond = False
+
+        def forward(self, x, t, c):
+            return x - plan
+
+    onestep_loss(Leaf(), cond, torch.Generator().manual_seed(0), loss="hinge").backward()
+    plain = plan.grad.clone()
+    plan.grad = None
+    onestep_loss(Leaf(), cond, torch.Generator().manual_seed(0), loss="hinge", fail_weight=4).backward()
+    # the stub row's share goes from 1/2 to 4/5; nothing flows through the weights themselves
+    assert float(plan.grad[0].abs().max()) < 1e-6 and float(plain[1].abs().max()) > 0
+    assert torch.allclose(plan.grad[1], plain[1] * (4 / 5) / (1 / 2))
+    for bad in (0.5, 0, -2, True, "3", float("nan")):
+        with pytest.raises(ValueError, match="fail_weight"):
+            onestep_loss(Fixed(plans), cond, torch.Generator(), fail_weight=bad)
+    for bad in (dict(kind="flow", onestep_fail_weight=3.0), dict(kind="flow", onestep_fraction=1.0, onestep_fail_weight=0.5)):
+        with pytest.raises(ValueError, match="onestep_fail_weight"):
+            TrainConfig(**bad)
+    assert TrainConfig(kind="flow", onestep_fraction=1.0, onestep_fail_weight=3.0).onestep_fail_weight == 3.0
+    data = {"size": 4, "n_train": 8, "n_eval": 4, "min_length": 1, "density": [0.3, 0.3], "seed": 0}
+    note = train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0, "onestep_fail_weight": 3.0}}})
+    assert "not single-path weighted ×3" in note
+    assert "weighted" not in train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0}}})
+
+
+def test_a_fail_weight_run_saves_it_in_its_config(tmp_path):
+    data_dir = tmp_path / "data"
+    ensure_dataset(TINY_DATA, data_dir, workers=1)
+    run = tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge", onestep_fail_weight=4.0)
+    st = train(run, tmp_path / "fw", data_dir, progress=False)
+    assert st.step == 2
+    saved = torch.load(tmp_path / "fw" / "last.pt", weights_only=False)
+    assert saved["config"]["train"]["onestep_fail_weight"] == 4.0
