@@ -218,15 +218,24 @@ def test_a_lean_of_more_noises_draws_fresh_pairs_and_bad_leans_are_refused():
             onestep_loss(net, ROOM, torch.Generator(), lean=bad)
     with pytest.raises(ValueError, match="fixed targets"):
         onestep_loss(net, ROOM, torch.Generator(), lean=2, target=_mask(ALONG_TOP))
-    for bad in (dict(kind="flow", onestep_lean=2), dict(kind="flow", onestep_fraction=1.0, onestep_lean=0),
-                dict(kind="flow", onestep_fraction=1.0, onestep_lean=2, onestep_targets="t.npz")):
-        with pytest.raises(ValueError, match="onestep_lean"):
+    _refused_kept_and_noted("onestep_lean", 2, [dict(kind="flow", onestep_lean=2),
+                                                dict(kind="flow", onestep_fraction=1.0, onestep_lean=0),
+                                                dict(kind="flow", onestep_fraction=1.0, onestep_lean=2,
+                                                     onestep_targets="t.npz")],
+                            "mean x̂_0 of 2 noises", "noises")
+
+
+def _refused_kept_and_noted(field, good, bad_configs, in_note, not_in_plain_note):
+    """TrainConfig refuses each of bad_configs naming ``field``, keeps ``good``,
+    and the table note names it (and says nothing of it without it)."""
+    for bad in bad_configs:
+        with pytest.raises(ValueError, match=field):
             TrainConfig(**bad)
-    assert TrainConfig(kind="flow", onestep_fraction=1.0, onestep_lean=2).onestep_lean == 2
+    assert getattr(TrainConfig(kind="flow", onestep_fraction=1.0, **{field: good}), field) == good
     data = {"size": 4, "n_train": 8, "n_eval": 4, "min_length": 1, "density": [0.3, 0.3], "seed": 0}
-    note = train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0, "onestep_lean": 2}}})
-    assert "mean x̂_0 of 2 noises" in note
-    assert "noises" not in train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0}}})
+    note = train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0, field: good}}})
+    assert in_note in note
+    assert not_in_plain_note not in train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0}}})
 
 
 def _room_plans():
@@ -287,14 +296,10 @@ def test_a_fail_weight_gives_no_gradient_through_the_weights_and_bad_weights_are
     for bad in (0.5, 0, -2, True, "3", float("nan")):
         with pytest.raises(ValueError, match="fail_weight"):
             onestep_loss(Fixed(plans), cond, torch.Generator(), fail_weight=bad)
-    for bad in (dict(kind="flow", onestep_fail_weight=3.0), dict(kind="flow", onestep_fraction=1.0, onestep_fail_weight=0.5)):
-        with pytest.raises(ValueError, match="onestep_fail_weight"):
-            TrainConfig(**bad)
-    assert TrainConfig(kind="flow", onestep_fraction=1.0, onestep_fail_weight=3.0).onestep_fail_weight == 3.0
-    data = {"size": 4, "n_train": 8, "n_eval": 4, "min_length": 1, "density": [0.3, 0.3], "seed": 0}
-    note = train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0, "onestep_fail_weight": 3.0}}})
-    assert "not single-path weighted ×3" in note
-    assert "weighted" not in train_data_note({"config": {"data": data, "train": {"onestep_fraction": 1.0}}})
+    _refused_kept_and_noted("onestep_fail_weight", 3.0, [dict(kind="flow", onestep_fail_weight=3.0),
+                                                         dict(kind="flow", onestep_fraction=1.0,
+                                                              onestep_fail_weight=0.5)],
+                            "not single-path weighted ×3", "weighted")
 
 
 def test_a_fail_weight_run_saves_it_in_its_config(tmp_path):
