@@ -70,8 +70,7 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         raise ValueError(f"lean must be an integer >= 1, got {lean!r}")
     if lean > 1 and target is not None:
         raise ValueError("lean chooses the row's own route: not with fixed targets")
-    if isinstance(fail_weight, bool) or not isinstance(fail_weight, (int, float)) or not fail_weight >= 1:
-        raise ValueError(f"fail_weight must be a number >= 1, got {fail_weight!r}")
+    check_fail_weight(fail_weight)
     x1 = torch.randn((b, 1, h, w), generator=generator).to(cond.device)
     t = torch.ones(b, device=cond.device)
     if self_cond is None:
@@ -92,6 +91,12 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         return per_cell.mean()
     weights = failing_rows(cond, x0_hat).to(per_cell.device) * (fail_weight - 1) + 1
     return (per_cell.mean(dim=(1, 2, 3)) * weights).sum() / weights.sum()
+
+
+def check_fail_weight(value, name: str = "fail_weight") -> None:
+    """ValueError unless ``value`` is a number >= 1 (not a bool, not NaN)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 1:
+        raise ValueError(f"{name} must be a number >= 1, got {value!r}")
 
 
 @torch.no_grad()
@@ -120,4 +125,4 @@ def _lean_sum(model, x1: torch.Tensor, t: torch.Tensor, net_cond: torch.Tensor,
     return total
 
 
-__all__ = ["LOSSES", "failing_rows", "onestep_loss"]
+__all__ = ["LOSSES", "check_fail_weight", "failing_rows", "onestep_loss"]

@@ -36,7 +36,7 @@ from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
 from .distill import load_targets
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
-from .onestep import LOSSES as ONESTEP_LOSSES, onestep_loss
+from .onestep import LOSSES as ONESTEP_LOSSES, check_fail_weight, onestep_loss
 from .onpolicy import LOSSES as ONPOLICY_LOSSES, onpolicy_loss
 from .predict import conditions, predict, score, targets
 from .reflow import load_couplings
@@ -114,9 +114,7 @@ class TrainConfig:
         if self.onestep_lean > 1 and (not self.onestep_fraction or self.onestep_targets):
             raise ValueError("onestep_lean chooses the one-step rows' own routes: it needs onestep_fraction > 0 "
                              "and no onestep_targets")
-        if (isinstance(self.onestep_fail_weight, bool) or not isinstance(self.onestep_fail_weight, (int, float))
-                or not self.onestep_fail_weight >= 1):
-            raise ValueError(f"onestep_fail_weight must be a number >= 1, got {self.onestep_fail_weight!r}")
+        check_fail_weight(self.onestep_fail_weight, "onestep_fail_weight")
         if self.onestep_fail_weight != 1 and not self.onestep_fraction:
             raise ValueError("onestep_fail_weight weights the one-step rows: it needs onestep_fraction > 0")
         if self.onestep_loss != "mse" and not self.onestep_fraction:
