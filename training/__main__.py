@@ -118,6 +118,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--onestep-fail-weight", type=float, default=1.0, metavar="W",
                    help="with --onestep-fraction: a one-step row whose own plan is not single-path counts W times "
                         "(training.onestep); 1 = every row alike")
+    t.add_argument("--onestep-tie-noise", type=float, default=0.0, metavar="D",
+                   help="with --onestep-fraction: choose each one-step row's route from x̂_0 + D x_1, so near-ties "
+                        "(a hedged turn) go to the cell of larger noise (training.onestep); 0 = x̂_0 alone")
     t.add_argument("--onestep-targets", type=Path, default=None,
                    help="with --onestep-fraction: fixed routes per maze from `distill` (a teacher's verified "
                         "best-of-K) instead of the route the row's own estimate favours; trains on those mazes only")
@@ -283,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
                                onpolicy_loss=args.onpolicy_loss, onestep_fraction=args.onestep_fraction,
                                onestep_loss=args.onestep_loss, onestep_lean=args.onestep_lean,
                                onestep_fail_weight=args.onestep_fail_weight,
+                               onestep_tie_noise=args.onestep_tie_noise,
                                onestep_targets=str(args.onestep_targets or ""),
                                onestep_targets_teacher=targets_teacher,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)

@@ -134,7 +134,9 @@ def _config_note(config: dict) -> str:
                      + (f", routes from the mean x̂_0 of {train_cfg['onestep_lean']} noises"
                         if train_cfg.get("onestep_lean", 1) > 1 else "")
                      + (f", rows whose plan is not single-path weighted ×{train_cfg['onestep_fail_weight']:g}"
-                        if train_cfg.get("onestep_fail_weight", 1) != 1 else ""))
+                        if train_cfg.get("onestep_fail_weight", 1) != 1 else "")
+                     + (f", ties broken by the noise (δ = {train_cfg['onestep_tie_noise']:g})"
+                        if train_cfg.get("onestep_tie_noise") else ""))
     return "; ".join(notes)
 
 

@@ -33,6 +33,17 @@ is a coin toss between the routes it hedges over; the mean over antithetic
 noises cancels the part of the lean that is odd in the noise, so the route
 taught for a maze moves less with the noise and more with what the net makes
 of the maze.  The loss is still on the row's own x̂_0.
+
+Ties can be broken by the row's noise (``tie_noise`` = δ > 0): the route is
+chosen from x̂_0 + δ x_1 instead of x̂_0.  Where the one-step plans of the
+48×48 student break, it is mostly at a turn: the route can take either corner
+cell of a 2×2 block, the net leaves both near zero (a hedge), and the plan has
+a one-cell gap.  The route nearest x̂_0 is then decided by a difference of a
+few hundredths between the two cells, which the net cannot foresee, so the
+targets of such a corner flip between noises and the hedge is what the loss
+favours.  With δ x_1 added, a near-tie goes to the corner cell of larger noise,
+a rule the net can read off its own input; where x̂_0 is clear (a gap of about
+2 between the cells) a δ well below 1 changes nothing.
 """
 from __future__ import annotations
 
@@ -51,14 +62,16 @@ LOSSES = ("mse", "hinge")
 def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
                  self_cond: bool | None = None, loss: str = "mse",
                  target: torch.Tensor | None = None, lean: int = 1,
-                 fail_weight: float = 1.0) -> torch.Tensor:
+                 fail_weight: float = 1.0, tie_noise: float = 0.0) -> torch.Tensor:
     """The error of the net's one-step plan x̂_0 to the shortest route nearest it
     (module docstring).  cond: (B, 3, H, W) mazes; self_cond: whether ``model``
     takes the x̂_0 channel (default: ask the model); loss: one of ``LOSSES``;
     target: fixed (B, 1, H, W) ±1 routes instead (:mod:`training.distill`: the
     same route whatever the noise); lean: how many noises' x̂_0 choose the
     route (module docstring; 1 = the row's own); fail_weight: the weight of a
-    row whose own plan is not single-path (module docstring; 1 = all equal)."""
+    row whose own plan is not single-path (module docstring; 1 = all equal);
+    tie_noise: δ >= 0, the weight of the row's noise in the choice of route
+    (module docstring; 0 = x̂_0 alone)."""
     if loss not in LOSSES:
         raise ValueError(f"one-step loss must be one of {LOSSES}, got {loss!r}")
     if cond.dim() != 4 or cond.shape[1] != selfcond.COND:
@@ -71,6 +84,9 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     if lean > 1 and target is not None:
         raise ValueError("lean chooses the row's own route: not with fixed targets")
     check_fail_weight(fail_weight)
+    check_tie_noise(tie_noise)
+    if tie_noise and target is not None:
+        raise ValueError("tie_noise breaks ties of the row's own route: not with fixed targets")
     x1 = torch.randn((b, 1, h, w), generator=generator).to(cond.device)
     t = torch.ones(b, device=cond.device)
     if self_cond is None:
@@ -81,7 +97,10 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         belief = x0_hat.detach()
         if lean > 1:
             belief = belief + _lean_sum(model, x1, t, net_cond, generator, lean - 1)
-        target = belief_targets(cond, belief / lean)
+        belief = belief / lean
+        if tie_noise:
+            belief = belief + tie_noise * x1
+        target = belief_targets(cond, belief)
     target = target.to(device=x0_hat.device, dtype=x0_hat.dtype)
     if loss == "hinge":
         per_cell = F.relu(1 - target * x0_hat).pow(2)
@@ -97,6 +116,13 @@ def check_fail_weight(value, name: str = "fail_weight") -> None:
     """ValueError unless ``value`` is a number >= 1 (not a bool, not NaN)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 1:
         raise ValueError(f"{name} must be a number >= 1, got {value!r}")
+
+
+def check_tie_noise(value, name: str = "tie_noise") -> None:
+    """ValueError unless ``value`` is a number in [0, 1] (not a bool, not NaN):
+    above 1 the noise would outweigh a clear x̂_0, not break its ties."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
 
 
 @torch.no_grad()
@@ -125,4 +151,4 @@ def _lean_sum(model, x1: torch.Tensor, t: torch.Tensor, net_cond: torch.Tensor,
     return total
 
 
-__all__ = ["LOSSES", "check_fail_weight", "failing_rows", "onestep_loss"]
+__all__ = ["LOSSES", "check_fail_weight", "check_tie_noise", "failing_rows", "onestep_loss"]

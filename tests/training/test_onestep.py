@@ -302,11 +302,64 @@ def test_a_fail_weight_gives_no_gradient_through_the_weights_and_bad_weights_are
                             "not single-path weighted ×3", "weighted")
 
 
-def test_a_fail_weight_run_saves_it_in_its_config(tmp_path):
+def test_a_fail_weight_and_tie_noise_run_saves_them_in_its_config(tmp_path):
     data_dir = tmp_path / "data"
     ensure_dataset(TINY_DATA, data_dir, workers=1)
-    run = tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge", onestep_fail_weight=4.0)
+    run = tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge", onestep_fail_weight=4.0,
+                   onestep_tie_noise=0.2)
     st = train(run, tmp_path / "fw", data_dir, progress=False)
     assert st.step == 2
     saved = torch.load(tmp_path / "fw" / "last.pt", weights_only=False)
     assert saved["config"]["train"]["onestep_fail_weight"] == 4.0
+    assert saved["config"]["train"]["onestep_tie_noise"] == 0.2
+
+
+# the cells of ROOM's top and bottom routes that the other route does not take
+TOP_ONLY = [c for c in ALONG_TOP if c not in ALONG_BOTTOM]
+BOTTOM_ONLY = [c for c in ALONG_BOTTOM if c not in ALONG_TOP]
+
+
+def test_tie_noise_gives_an_even_hedge_to_the_route_of_larger_noise():
+    # an exact hedge between the top and bottom routes (0 on each, +1 on start and goal)
+    plan = (_mask(ALONG_TOP) + _mask(ALONG_BOTTOM)) / 2
+    taught = []
+    for seed in range(12):
+        x1 = torch.randn((1, 1, 4, 4), generator=torch.Generator().manual_seed(seed))[0, 0]
+        top_wins = sum(float(x1[c]) for c in TOP_ONLY) > sum(float(x1[c]) for c in BOTTOM_ONLY)
+        # the taught route shows in the gradient: it pushes up exactly that route's own cells.
+        # (δ small enough that no route through the room's -1 cells can win: that takes a noise gap of 1 / δ)
+        for delta in (0.02, 0.1):
+            loss = onestep_loss(Fixed(plan), ROOM, torch.Generator().manual_seed(seed), loss="hinge",
+                                tie_noise=delta)
+            target = _mask(ALONG_TOP if top_wins else ALONG_BOTTOM)
+            assert float(loss) == pytest.approx(float(torch.relu(1 - target * plan).pow(2).mean()), rel=1e-6)
+            grad_plan = plan.clone().requires_grad_(True)
+            onestep_loss(Fixed(grad_plan), ROOM, torch.Generator().manual_seed(seed), loss="hinge",
+                         tie_noise=delta).backward()
+            pushed_up = {c for c in TOP_ONLY + BOTTOM_ONLY if float(grad_plan.grad[0, 0][c]) < 0}
+            assert pushed_up == set(TOP_ONLY if top_wins else BOTTOM_ONLY)
+        taught.append(top_wins)
+        # without tie noise the hedge goes to A*'s own tie-break, whatever the noise
+        plain = plan.clone().requires_grad_(True)
+        onestep_loss(Fixed(plain), ROOM, torch.Generator().manual_seed(seed), loss="hinge").backward()
+        assert {c for c in TOP_ONLY + BOTTOM_ONLY if float(plain.grad[0, 0][c]) < 0} == set(BOTTOM_ONLY)
+    assert 0 < sum(taught) < 12  # both routes are taught, as the noise has it
+
+
+def test_tie_noise_leaves_a_clear_lean_alone_and_bad_values_are_refused():
+    # a clear lean: the top route's own cells at +0.6, the bottom's at -0.6, the rest at -1
+    plan = torch.where(_mask(ALONG_TOP) > 0, torch.tensor(0.6), torch.where(_mask(ALONG_BOTTOM) > 0,
+                                                                        torch.tensor(-0.6), torch.tensor(-1.0)))
+    for seed in range(12):
+        loss = onestep_loss(Fixed(plan), ROOM, torch.Generator().manual_seed(seed), loss="mse", tie_noise=0.25)
+        assert float(loss) == pytest.approx(float(torch.nn.functional.mse_loss(plan, _mask(ALONG_TOP))), rel=1e-6)
+    for bad in (-0.1, 1.5, True, "0.1", float("nan")):
+        with pytest.raises(ValueError, match="tie_noise"):
+            onestep_loss(Fixed(plan), ROOM, torch.Generator(), tie_noise=bad)
+    with pytest.raises(ValueError, match="fixed targets"):
+        onestep_loss(Fixed(plan), ROOM, torch.Generator(), tie_noise=0.1, target=_mask(ALONG_TOP))
+    _refused_kept_and_noted("onestep_tie_noise", 0.1, [dict(kind="flow", onestep_tie_noise=0.1),
+                                                       dict(kind="flow", onestep_fraction=1.0, onestep_tie_noise=2.0),
+                                                       dict(kind="flow", onestep_fraction=1.0, onestep_tie_noise=0.1,
+                                                            onestep_targets="t.npz")],
+                            "ties broken by the noise (δ = 0.1)", "ties broken")
