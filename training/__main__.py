@@ -121,6 +121,10 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--onestep-tie-noise", type=float, default=0.0, metavar="D",
                    help="with --onestep-fraction: choose each one-step row's route from x̂_0 + D x_1, so near-ties "
                         "(a hedged turn) go to the cell of larger noise (training.onestep); 0 = x̂_0 alone")
+    t.add_argument("--onestep-tie-right", type=float, default=0.0, metavar="D",
+                   help="with --onestep-fraction: each column further right counts as D more belief when each "
+                        "one-step row's route is chosen, so a hedged turn goes right for every noise "
+                        "(training.onestep); 0 = none")
     t.add_argument("--onestep-targets", type=Path, default=None,
                    help="with --onestep-fraction: fixed routes per maze from `distill` (a teacher's verified "
                         "best-of-K) instead of the route the row's own estimate favours; trains on those mazes only")
@@ -287,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
                                onestep_loss=args.onestep_loss, onestep_lean=args.onestep_lean,
                                onestep_fail_weight=args.onestep_fail_weight,
                                onestep_tie_noise=args.onestep_tie_noise,
+                               onestep_tie_right=args.onestep_tie_right,
                                onestep_targets=str(args.onestep_targets or ""),
                                onestep_targets_teacher=targets_teacher,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)

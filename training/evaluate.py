@@ -136,7 +136,9 @@ def _config_note(config: dict) -> str:
                      + (f", rows whose plan is not single-path weighted ×{train_cfg['onestep_fail_weight']:g}"
                         if train_cfg.get("onestep_fail_weight", 1) != 1 else "")
                      + (f", ties broken by the noise (δ = {train_cfg['onestep_tie_noise']:g})"
-                        if train_cfg.get("onestep_tie_noise") else ""))
+                        if train_cfg.get("onestep_tie_noise") else "")
+                     + (f", ties leaning right (δ = {train_cfg['onestep_tie_right']:g} per column)"
+                        if train_cfg.get("onestep_tie_right") else ""))
     return "; ".join(notes)
 
 

@@ -44,6 +44,15 @@ targets of such a corner flip between noises and the hedge is what the loss
 favours.  With δ x_1 added, a near-tie goes to the corner cell of larger noise,
 a rule the net can read off its own input; where x̂_0 is clear (a gap of about
 2 between the cells) a δ well below 1 changes nothing.
+
+Or ties can go right (``tie_right`` = δ > 0): each column further right counts
+as δ more belief when the route is chosen (``genplanner.astar.belief_costs``).
+Noise or no noise, the one-step net's choice at a turn is a continuous function
+of its noise, so between the noises that take one corner and those that take
+the other lie noises that take neither: the gap.  A fixed rule makes the turn
+the same for every noise, so there is no such boundary to fall into.  Right,
+because at the turns of its single-path plans the served 48×48 student takes
+the right-hand corner cell about 72 % of the time already.
 """
 from __future__ import annotations
 
@@ -62,7 +71,8 @@ LOSSES = ("mse", "hinge")
 def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
                  self_cond: bool | None = None, loss: str = "mse",
                  target: torch.Tensor | None = None, lean: int = 1,
-                 fail_weight: float = 1.0, tie_noise: float = 0.0) -> torch.Tensor:
+                 fail_weight: float = 1.0, tie_noise: float = 0.0,
+                 tie_right: float = 0.0) -> torch.Tensor:
     """The error of the net's one-step plan x̂_0 to the shortest route nearest it
     (module docstring).  cond: (B, 3, H, W) mazes; self_cond: whether ``model``
     takes the x̂_0 channel (default: ask the model); loss: one of ``LOSSES``;
@@ -71,7 +81,8 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     route (module docstring; 1 = the row's own); fail_weight: the weight of a
     row whose own plan is not single-path (module docstring; 1 = all equal);
     tie_noise: δ >= 0, the weight of the row's noise in the choice of route
-    (module docstring; 0 = x̂_0 alone)."""
+    (module docstring; 0 = x̂_0 alone); tie_right: δ >= 0, the lean to routes
+    further right (module docstring; 0 = none)."""
     if loss not in LOSSES:
         raise ValueError(f"one-step loss must be one of {LOSSES}, got {loss!r}")
     if cond.dim() != 4 or cond.shape[1] != selfcond.COND:
@@ -85,8 +96,9 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         raise ValueError("lean chooses the row's own route: not with fixed targets")
     check_fail_weight(fail_weight)
     check_tie_noise(tie_noise)
-    if tie_noise and target is not None:
-        raise ValueError("tie_noise breaks ties of the row's own route: not with fixed targets")
+    check_tie_noise(tie_right, "tie_right")
+    if (tie_noise or tie_right) and target is not None:
+        raise ValueError("tie_noise and tie_right break ties of the row's own route: not with fixed targets")
     x1 = torch.randn((b, 1, h, w), generator=generator).to(cond.device)
     t = torch.ones(b, device=cond.device)
     if self_cond is None:
@@ -100,7 +112,7 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         belief = belief / lean
         if tie_noise:
             belief = belief + tie_noise * x1
-        target = belief_targets(cond, belief)
+        target = belief_targets(cond, belief, tie_right)
     target = target.to(device=x0_hat.device, dtype=x0_hat.dtype)
     if loss == "hinge":
         per_cell = F.relu(1 - target * x0_hat).pow(2)

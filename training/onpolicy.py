@@ -48,11 +48,13 @@ def rollout(model, cond: torch.Tensor, x1: torch.Tensor, k: int, steps: int):
     return x.float(), sched[k].expand(b).clone(), None if x0_prev is None else x0_prev.float()
 
 
-def belief_targets(cond: torch.Tensor, belief: torch.Tensor | None) -> torch.Tensor:
+def belief_targets(cond: torch.Tensor, belief: torch.Tensor | None, right: float = 0.0) -> torch.Tensor:
     """(B, 1, H, W) in {-1, 1}: per maze of cond (walls, start, goal), the
     shortest route that best agrees with ``belief`` ((B, 1, H, W) plan
-    estimates; None = A*'s own tie-break).  ValueError for a row with no route."""
-    return canonical_paths(cond, belief)
+    estimates; None = A*'s own tie-break), leaning ``right`` (δ; see
+    ``genplanner.astar.belief_costs``) to routes further right.  ValueError for a
+    row with no route."""
+    return canonical_paths(cond, belief, right)
 
 
 def velocity_target(x_t: torch.Tensor, x0_star: torch.Tensor, t: torch.Tensor) -> torch.Tensor:

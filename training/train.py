@@ -72,6 +72,7 @@ class TrainConfig:
     onestep_lean: int = 1  # noises whose mean x̂_0 chooses the one-step rows' route (training.onestep); 1 = the row's own
     onestep_fail_weight: float = 1.0  # weight of a one-step row whose own plan is not single-path (training.onestep)
     onestep_tie_noise: float = 0.0  # δ: the one-step rows' route is chosen from x̂_0 + δ x_1 (training.onestep); 0 = x̂_0
+    onestep_tie_right: float = 0.0  # δ: the one-step rows' route leans δ per column to the right (training.onestep)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -118,10 +119,11 @@ class TrainConfig:
         check_fail_weight(self.onestep_fail_weight, "onestep_fail_weight")
         if self.onestep_fail_weight != 1 and not self.onestep_fraction:
             raise ValueError("onestep_fail_weight weights the one-step rows: it needs onestep_fraction > 0")
-        check_tie_noise(self.onestep_tie_noise, "onestep_tie_noise")
-        if self.onestep_tie_noise and (not self.onestep_fraction or self.onestep_targets):
-            raise ValueError("onestep_tie_noise breaks ties of the one-step rows' own routes: it needs "
-                             "onestep_fraction > 0 and no onestep_targets")
+        for name in ("onestep_tie_noise", "onestep_tie_right"):
+            check_tie_noise(getattr(self, name), name)
+            if getattr(self, name) and (not self.onestep_fraction or self.onestep_targets):
+                raise ValueError(f"{name} breaks ties of the one-step rows' own routes: it needs "
+                                 "onestep_fraction > 0 and no onestep_targets")
         if self.onestep_loss != "mse" and not self.onestep_fraction:
             raise ValueError("onestep_loss is the loss of the one-step rows: it needs onestep_fraction > 0")
         if self.onpolicy_loss not in ONPOLICY_LOSSES:
@@ -492,6 +494,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
                                                   loss=tc.onestep_loss, lean=tc.onestep_lean,
                                                   fail_weight=tc.onestep_fail_weight,
                                                   tie_noise=tc.onestep_tie_noise,
+                                                  tie_right=tc.onestep_tie_right,
                                                   target=x0[m:o] if fixed_targets else None) * (o - m)
                 loss = total / len(x0)
         opt.zero_grad(set_to_none=True)

@@ -306,12 +306,13 @@ def test_a_fail_weight_and_tie_noise_run_saves_them_in_its_config(tmp_path):
     data_dir = tmp_path / "data"
     ensure_dataset(TINY_DATA, data_dir, workers=1)
     run = tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge", onestep_fail_weight=4.0,
-                   onestep_tie_noise=0.2)
+                   onestep_tie_noise=0.2, onestep_tie_right=0.1)
     st = train(run, tmp_path / "fw", data_dir, progress=False)
     assert st.step == 2
     saved = torch.load(tmp_path / "fw" / "last.pt", weights_only=False)
     assert saved["config"]["train"]["onestep_fail_weight"] == 4.0
     assert saved["config"]["train"]["onestep_tie_noise"] == 0.2
+    assert saved["config"]["train"]["onestep_tie_right"] == 0.1
 
 
 # the cells of ROOM's top and bottom routes that the other route does not take
@@ -363,3 +364,26 @@ def test_tie_noise_leaves_a_clear_lean_alone_and_bad_values_are_refused():
                                                        dict(kind="flow", onestep_fraction=1.0, onestep_tie_noise=0.1,
                                                             onestep_targets="t.npz")],
                             "ties broken by the noise (δ = 0.1)", "ties broken")
+
+
+def test_tie_right_teaches_the_right_route_of_an_even_hedge_for_every_noise():
+    plan = (_mask(ALONG_TOP) + _mask(ALONG_BOTTOM)) / 2  # ALONG_TOP runs down the right-hand column
+    for seed in range(6):
+        p = plan.clone().requires_grad_(True)
+        onestep_loss(Fixed(p), ROOM, torch.Generator().manual_seed(seed), loss="hinge", tie_right=0.1).backward()
+        assert {c for c in TOP_ONLY + BOTTOM_ONLY if float(p.grad[0, 0][c]) < 0} == set(TOP_ONLY)
+    # a clear lean to the bottom route is kept
+    lean = torch.where(_mask(ALONG_BOTTOM) > 0, torch.tensor(0.6), torch.where(_mask(ALONG_TOP) > 0,
+                                                                           torch.tensor(-0.6), torch.tensor(-1.0)))
+    loss = onestep_loss(Fixed(lean), ROOM, torch.Generator().manual_seed(0), loss="mse", tie_right=0.1)
+    assert float(loss) == pytest.approx(float(torch.nn.functional.mse_loss(lean, _mask(ALONG_BOTTOM))), rel=1e-6)
+    for bad in (-0.1, 1.5, True):
+        with pytest.raises(ValueError, match="tie_right"):
+            onestep_loss(Fixed(plan), ROOM, torch.Generator(), tie_right=bad)
+    with pytest.raises(ValueError, match="fixed targets"):
+        onestep_loss(Fixed(plan), ROOM, torch.Generator(), tie_right=0.1, target=_mask(ALONG_TOP))
+    _refused_kept_and_noted("onestep_tie_right", 0.1, [dict(kind="flow", onestep_tie_right=0.1),
+                                                       dict(kind="flow", onestep_fraction=1.0, onestep_tie_right=-1.0),
+                                                       dict(kind="flow", onestep_fraction=1.0, onestep_tie_right=0.1,
+                                                            onestep_targets="t.npz")],
+                            "ties leaning right (δ = 0.1 per column)", "leaning right")
