@@ -92,6 +92,15 @@ def astar(blocked: np.ndarray, start: Cell, goal: Cell, cost: np.ndarray | None 
     return None
 
 
+def check_tie_weight(value, name: str = "right") -> float:
+    """``value`` if it is a number in [0, 1] (not a bool, not NaN), else
+    ValueError: a weight that breaks ties among the routes an estimate holds
+    about equal, kept below 1 so it never outweighs a clear estimate."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
+    return value
+
+
 def belief_costs(belief: np.ndarray, right: float = 0.0) -> np.ndarray:
     """Per-cell costs 1 + eps * (1 - p) for a plan estimate ``belief`` (H, W) in
     [-1, 1] (p = (belief + 1) / 2, clipped to [0, 1]; +1 = on the path), with
@@ -106,8 +115,7 @@ def belief_costs(belief: np.ndarray, right: float = 0.0) -> np.ndarray:
     b = np.asarray(belief, dtype=np.float64)
     if b.ndim != 2:
         raise ValueError(f"belief must be (H, W), got shape {b.shape}")
-    if isinstance(right, bool) or not isinstance(right, (int, float)) or not 0 <= right <= 1:
-        raise ValueError(f"right must be a number in [0, 1], got {right!r}")
+    check_tie_weight(right)
     p = np.clip((np.nan_to_num(b, nan=-1.0) + 1) / 2, 0.0, 1.0)
     w = b.shape[1]
     lean = right / 2 * (w - 1 - np.arange(w, dtype=np.float64))

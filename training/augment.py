@@ -25,8 +25,9 @@ def canonical_paths(cond: torch.Tensor, belief: torch.Tensor | None = None, righ
     ((B, 3+, H, W) walls, start, goal channels first).  With ``belief``
     ((B, 1, H, W) plan estimates), among the shortest routes the one that
     agrees best with it (``genplanner.astar.belief_costs``; training.onpolicy),
-    leaning ``right`` (δ) to routes further right.  Raises MazeError (a ValueError) for a row that is not a maze
-    (:meth:`Maze.from_masks`), ValueError for one with no route."""
+    leaning ``right`` (δ) to routes further right.  Raises MazeError (a
+    ValueError) for a row that is not a maze (:meth:`Maze.from_masks`),
+    ValueError for one with no route."""
     c = cond[:, :3].detach().cpu().numpy() > 0.5
     bel = None if belief is None else belief.detach().float().cpu().numpy()[:, 0]
     out = np.empty((c.shape[0], 1) + c.shape[2:], dtype=np.float32)

@@ -36,14 +36,11 @@ of the maze.  The loss is still on the row's own x̂_0.
 
 Ties can be broken by the row's noise (``tie_noise`` = δ > 0): the route is
 chosen from x̂_0 + δ x_1 instead of x̂_0.  Where the one-step plans of the
-48×48 student break, it is mostly at a turn: the route can take either corner
+48×48 student break, it is often at a turn: the route can take either corner
 cell of a 2×2 block, the net leaves both near zero (a hedge), and the plan has
-a one-cell gap.  The route nearest x̂_0 is then decided by a difference of a
-few hundredths between the two cells, which the net cannot foresee, so the
-targets of such a corner flip between noises and the hedge is what the loss
-favours.  With δ x_1 added, a near-tie goes to the corner cell of larger noise,
-a rule the net can read off its own input; where x̂_0 is clear (a gap of about
-2 between the cells) a δ well below 1 changes nothing.
+a one-cell gap.  With δ x_1 added, a near-tie goes to the corner cell of larger
+noise, a rule the net can read off its own input; where x̂_0 is clear (a gap of
+about 2 between the cells) a δ well below 1 changes nothing.
 
 Or ties can go right (``tie_right`` = δ > 0): each column further right counts
 as δ more belief when the route is chosen (``genplanner.astar.belief_costs``).
@@ -53,6 +50,12 @@ the other lie noises that take neither: the gap.  A fixed rule makes the turn
 the same for every noise, so there is no such boundary to fall into.  Right,
 because at the turns of its single-path plans the served 48×48 student takes
 the right-hand corner cell about 72 % of the time already.
+
+Neither was adopted (session 52, ``docs/results/README.md``): from the served
+student, δ = 0.1 and 0.25 by noise and 0.1 and 0.3 to the right each lost its
+gate on 2,000 fresh mazes, the larger δ by more.  By noise the turn is still
+the noise's, and its one-cell gaps did not fall; to the right they fell a
+little, but branches grew.
 """
 from __future__ import annotations
 
@@ -60,6 +63,7 @@ import torch
 import torch.nn.functional as F
 
 from genplanner import flow, selfcond
+from genplanner.astar import check_tie_weight
 from genplanner.maze import Maze
 from genplanner.metrics import evaluate_plan
 
@@ -95,8 +99,8 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     if lean > 1 and target is not None:
         raise ValueError("lean chooses the row's own route: not with fixed targets")
     check_fail_weight(fail_weight)
-    check_tie_noise(tie_noise)
-    check_tie_noise(tie_right, "tie_right")
+    check_tie_weight(tie_noise, "tie_noise")
+    check_tie_weight(tie_right, "tie_right")
     if (tie_noise or tie_right) and target is not None:
         raise ValueError("tie_noise and tie_right break ties of the row's own route: not with fixed targets")
     x1 = torch.randn((b, 1, h, w), generator=generator).to(cond.device)
@@ -130,13 +134,6 @@ def check_fail_weight(value, name: str = "fail_weight") -> None:
         raise ValueError(f"{name} must be a number >= 1, got {value!r}")
 
 
-def check_tie_noise(value, name: str = "tie_noise") -> None:
-    """ValueError unless ``value`` is a number in [0, 1] (not a bool, not NaN):
-    above 1 the noise would outweigh a clear x̂_0, not break its ties."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
-        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
-
-
 @torch.no_grad()
 def failing_rows(cond: torch.Tensor, plan: torch.Tensor) -> torch.Tensor:
     """(B,) float, 1 where the plan (thresholded at 0, as served) of a maze of
@@ -163,4 +160,4 @@ def _lean_sum(model, x1: torch.Tensor, t: torch.Tensor, net_cond: torch.Tensor,
     return total
 
 
-__all__ = ["LOSSES", "check_fail_weight", "check_tie_noise", "failing_rows", "onestep_loss"]
+__all__ = ["LOSSES", "check_fail_weight", "failing_rows", "onestep_loss"]

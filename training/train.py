@@ -27,6 +27,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel as DDP
 
 from genplanner import exported
+from genplanner.astar import check_tie_weight
 from genplanner.metrics import summarize
 from genplanner.nn.grow import SELF_COND_STEM, load_grown
 from genplanner.nn.unet import UNet, UNetConfig, check_size
@@ -36,7 +37,7 @@ from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
 from .distill import load_targets
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
-from .onestep import LOSSES as ONESTEP_LOSSES, check_fail_weight, check_tie_noise, onestep_loss
+from .onestep import LOSSES as ONESTEP_LOSSES, check_fail_weight, onestep_loss
 from .onpolicy import LOSSES as ONPOLICY_LOSSES, onpolicy_loss
 from .predict import conditions, predict, score, targets
 from .reflow import load_couplings
@@ -120,7 +121,7 @@ class TrainConfig:
         if self.onestep_fail_weight != 1 and not self.onestep_fraction:
             raise ValueError("onestep_fail_weight weights the one-step rows: it needs onestep_fraction > 0")
         for name in ("onestep_tie_noise", "onestep_tie_right"):
-            check_tie_noise(getattr(self, name), name)
+            check_tie_weight(getattr(self, name), name)
             if getattr(self, name) and (not self.onestep_fraction or self.onestep_targets):
                 raise ValueError(f"{name} breaks ties of the one-step rows' own routes: it needs "
                                  "onestep_fraction > 0 and no onestep_targets")
