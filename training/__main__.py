@@ -118,6 +118,9 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--onestep-fail-weight", type=float, default=1.0, metavar="W",
                    help="with --onestep-fraction: a one-step row whose own plan is not single-path counts W times "
                         "(training.onestep); 1 = every row alike")
+    t.add_argument("--onestep-cell-weight", type=float, default=1.0, metavar="V",
+                   help="with --onestep-fraction: a one-step cell whose sign (the plan) disagrees with its target "
+                        "counts V times in its row (training.onestep); 1 = every cell alike")
     t.add_argument("--onestep-tie-noise", type=float, default=0.0, metavar="D",
                    help="with --onestep-fraction: choose each one-step row's route from x̂_0 + D x_1, so near-ties "
                         "(a hedged turn) go to the cell of larger noise (training.onestep); 0 = x̂_0 alone")
@@ -292,6 +295,7 @@ def main(argv: list[str] | None = None) -> int:
                                onestep_fail_weight=args.onestep_fail_weight,
                                onestep_tie_noise=args.onestep_tie_noise,
                                onestep_tie_right=args.onestep_tie_right,
+                               onestep_cell_weight=args.onestep_cell_weight,
                                onestep_targets=str(args.onestep_targets or ""),
                                onestep_targets_teacher=targets_teacher,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)

@@ -135,6 +135,8 @@ def _config_note(config: dict) -> str:
                         if train_cfg.get("onestep_lean", 1) > 1 else "")
                      + (f", rows whose plan is not single-path weighted ×{train_cfg['onestep_fail_weight']:g}"
                         if train_cfg.get("onestep_fail_weight", 1) != 1 else "")
+                     + (f", cells of the wrong sign weighted ×{train_cfg['onestep_cell_weight']:g}"
+                        if train_cfg.get("onestep_cell_weight", 1) != 1 else "")
                      + (f", ties broken by the noise (δ = {train_cfg['onestep_tie_noise']:g})"
                         if train_cfg.get("onestep_tie_noise") else "")
                      + (f", ties leaning right (δ = {train_cfg['onestep_tie_right']:g} per column)"

@@ -51,7 +51,16 @@ the same for every noise, so there is no such boundary to fall into.  Right,
 because at the turns of its single-path plans the served 48×48 student takes
 the right-hand corner cell about 72 % of the time already.
 
-Neither was adopted (session 52, ``docs/results/README.md``): from the served
+Or the cells that break the plan can count more (``cell_weight`` = V > 1): a
+cell whose sign (the served plan) disagrees with its target counts V times
+in its row's mean.  A failing plan differs from its route in a few cells (a
+gap at a turn, a stub where another route starts), while most of a row's
+loss sits on the many cells that are on the right side of 0 but short of the
+margin.  ``fail_weight`` moves weight between rows; this moves it, inside a
+row, onto the cells that decide whether the plan passes.  A row whose plan is
+its route has no such cell, so only failing rows are changed.
+
+Neither tie-break was adopted (session 52, ``docs/results/README.md``): from the served
 student, δ = 0.1 and 0.25 by noise and 0.1 and 0.3 to the right each lost its
 gate on 2,000 fresh mazes, the larger δ by more.  By noise the turn is still
 the noise's, and its one-cell gaps did not fall; to the right they fell a
@@ -76,7 +85,7 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
                  self_cond: bool | None = None, loss: str = "mse",
                  target: torch.Tensor | None = None, lean: int = 1,
                  fail_weight: float = 1.0, tie_noise: float = 0.0,
-                 tie_right: float = 0.0) -> torch.Tensor:
+                 tie_right: float = 0.0, cell_weight: float = 1.0) -> torch.Tensor:
     """The error of the net's one-step plan x̂_0 to the shortest route nearest it
     (module docstring).  cond: (B, 3, H, W) mazes; self_cond: whether ``model``
     takes the x̂_0 channel (default: ask the model); loss: one of ``LOSSES``;
@@ -86,7 +95,9 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     row whose own plan is not single-path (module docstring; 1 = all equal);
     tie_noise: δ >= 0, the weight of the row's noise in the choice of route
     (module docstring; 0 = x̂_0 alone); tie_right: δ >= 0, the lean to routes
-    further right (module docstring; 0 = none)."""
+    further right (module docstring; 0 = none); cell_weight: the weight of a
+    cell whose sign disagrees with its target (module docstring; 1 = all
+    equal)."""
     if loss not in LOSSES:
         raise ValueError(f"one-step loss must be one of {LOSSES}, got {loss!r}")
     if cond.dim() != 4 or cond.shape[1] != selfcond.COND:
@@ -99,6 +110,7 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     if lean > 1 and target is not None:
         raise ValueError("lean chooses the row's own route: not with fixed targets")
     check_fail_weight(fail_weight)
+    check_fail_weight(cell_weight, "cell_weight")
     check_tie_weight(tie_noise, "tie_noise")
     check_tie_weight(tie_right, "tie_right")
     if (tie_noise or tie_right) and target is not None:
@@ -122,6 +134,9 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         per_cell = F.relu(1 - target * x0_hat).pow(2)
     else:
         per_cell = (x0_hat - target).pow(2)
+    if cell_weight != 1:
+        wrong = ((x0_hat.detach() > 0) != (target > 0)).to(per_cell.dtype)
+        per_cell = per_cell * (1 + (cell_weight - 1) * wrong)
     if fail_weight == 1:
         return per_cell.mean()
     weights = failing_rows(cond, x0_hat).to(per_cell.device) * (fail_weight - 1) + 1

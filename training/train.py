@@ -74,6 +74,7 @@ class TrainConfig:
     onestep_fail_weight: float = 1.0  # weight of a one-step row whose own plan is not single-path (training.onestep)
     onestep_tie_noise: float = 0.0  # δ: the one-step rows' route is chosen from x̂_0 + δ x_1 (training.onestep); 0 = x̂_0
     onestep_tie_right: float = 0.0  # δ: the one-step rows' route leans δ per column to the right (training.onestep)
+    onestep_cell_weight: float = 1.0  # weight of a one-step cell whose sign disagrees with its target (training.onestep)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -120,6 +121,9 @@ class TrainConfig:
         check_fail_weight(self.onestep_fail_weight, "onestep_fail_weight")
         if self.onestep_fail_weight != 1 and not self.onestep_fraction:
             raise ValueError("onestep_fail_weight weights the one-step rows: it needs onestep_fraction > 0")
+        check_fail_weight(self.onestep_cell_weight, "onestep_cell_weight")
+        if self.onestep_cell_weight != 1 and not self.onestep_fraction:
+            raise ValueError("onestep_cell_weight weights the one-step rows' cells: it needs onestep_fraction > 0")
         for name in ("onestep_tie_noise", "onestep_tie_right"):
             check_tie_weight(getattr(self, name), name)
             if getattr(self, name) and (not self.onestep_fraction or self.onestep_targets):
@@ -496,6 +500,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
                                                   fail_weight=tc.onestep_fail_weight,
                                                   tie_noise=tc.onestep_tie_noise,
                                                   tie_right=tc.onestep_tie_right,
+                                                  cell_weight=tc.onestep_cell_weight,
                                                   target=x0[m:o] if fixed_targets else None) * (o - m)
                 loss = total / len(x0)
         opt.zero_grad(set_to_none=True)

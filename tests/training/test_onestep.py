@@ -246,6 +246,33 @@ def _room_plans():
     return ROOM.repeat(2, 1, 1, 1), torch.cat([clean, stub])
 
 
+def _bad_weights_refused(name, in_note, not_in_plain_note):
+    """onestep_loss refuses a weight ``name`` below 1, a bool, a string or NaN; TrainConfig
+    refuses ``onestep_<name>`` without one-step rows or below 1, keeps 3, and notes it."""
+    cond, plans = _room_plans()
+    for bad in (0.5, 0, -2, True, "3", float("nan")):
+        with pytest.raises(ValueError, match=name):
+            onestep_loss(Fixed(plans), cond, torch.Generator(), **{name: bad})
+    field = f"onestep_{name}"
+    _refused_kept_and_noted(field, 3.0, [dict(kind="flow", **{field: 3.0}),
+                                         dict(kind="flow", onestep_fraction=1.0, **{field: 0.9})],
+                            in_note, not_in_plain_note)
+
+
+def _plan_grads(plans, cond, **kw):
+    """The gradient of the hinge one-step loss with respect to the plans x̂_0 themselves."""
+    plan = plans.clone().requires_grad_(True)
+
+    class Leaf(torch.nn.Module):
+        self_cond = False
+
+        def forward(self, x, t, c):
+            return x - plan
+
+    onestep_loss(Leaf(), cond, torch.Generator().manual_seed(0), loss="hinge", **kw).backward()
+    return plan.grad
+
+
 def test_failing_rows_are_the_plans_that_are_not_single_path():
     cond, plans = _room_plans()
     assert failing_rows(cond, plans).tolist() == [0.0, 1.0]
@@ -278,28 +305,11 @@ def test_a_fail_weight_weights_the_failing_rows_losses():
 
 def test_a_fail_weight_gives_no_gradient_through_the_weights_and_bad_weights_are_refused():
     cond, plans = _room_plans()
-    plan = plans.clone().requires_grad_(True)
-
-    class Leaf(torch.nn.Module):
-        self_cond = False
-
-        def forward(self, x, t, c):
-            return x - plan
-
-    onestep_loss(Leaf(), cond, torch.Generator().manual_seed(0), loss="hinge").backward()
-    plain = plan.grad.clone()
-    plan.grad = None
-    onestep_loss(Leaf(), cond, torch.Generator().manual_seed(0), loss="hinge", fail_weight=4).backward()
+    plain, weighted = _plan_grads(plans, cond), _plan_grads(plans, cond, fail_weight=4)
     # the stub row's share goes from 1/2 to 4/5; nothing flows through the weights themselves
-    assert float(plan.grad[0].abs().max()) < 1e-6 and float(plain[1].abs().max()) > 0
-    assert torch.allclose(plan.grad[1], plain[1] * (4 / 5) / (1 / 2))
-    for bad in (0.5, 0, -2, True, "3", float("nan")):
-        with pytest.raises(ValueError, match="fail_weight"):
-            onestep_loss(Fixed(plans), cond, torch.Generator(), fail_weight=bad)
-    _refused_kept_and_noted("onestep_fail_weight", 3.0, [dict(kind="flow", onestep_fail_weight=3.0),
-                                                         dict(kind="flow", onestep_fraction=1.0,
-                                                              onestep_fail_weight=0.5)],
-                            "not single-path weighted ×3", "weighted")
+    assert float(weighted[0].abs().max()) < 1e-6 and float(plain[1].abs().max()) > 0
+    assert torch.allclose(weighted[1], plain[1] * (4 / 5) / (1 / 2))
+    _bad_weights_refused("fail_weight", "not single-path weighted ×3", "weighted")
 
 
 def test_a_fail_weight_and_tie_noise_run_saves_them_in_its_config(tmp_path):
@@ -387,3 +397,38 @@ def test_tie_right_teaches_the_right_route_of_an_even_hedge_for_every_noise():
                                                        dict(kind="flow", onestep_fraction=1.0, onestep_tie_right=0.1,
                                                             onestep_targets="t.npz")],
                             "ties leaning right (δ = 0.1 per column)", "leaning right")
+
+
+def test_a_cell_weight_weights_only_the_cells_of_the_wrong_sign():
+    cond, plans = _room_plans()
+    # the stub row: one wrong cell (the spur, +0.3 against -1: weaker than the route's +0.5, so the route
+    # stays the one along the top) and, at ±0.5 elsewhere, margin cells of the right sign
+    soft = plans.clone()
+    soft[1] = soft[1] * 0.5
+    soft[1, 0, 1, 2] = 0.3
+    plain, weighted = _plan_grads(soft, cond), _plan_grads(soft, cond, cell_weight=5)
+    wrong = torch.zeros_like(plain, dtype=torch.bool)
+    wrong[1, 0, 1, 2] = True
+    assert float(plain[1, 0, 1, 2]) > 0 and float(plain[1][~wrong[1]].abs().sum()) > 0
+    assert torch.allclose(weighted[wrong], plain[wrong] * 5)  # the spur counts five times
+    assert torch.allclose(weighted[~wrong], plain[~wrong])  # the margin cells as before
+    # a row whose plan is its route has no wrong cell: the weight changes nothing there
+    clean = torch.cat([_mask(ALONG_TOP), _mask(ALONG_BOTTOM)]) * 0.5
+    net = NoiseFollowing(clean, 0.0)
+    base = float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss="hinge"))
+    assert base > 0
+    assert float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss="hinge",
+                              cell_weight=7)) == pytest.approx(base)
+    # with a fail weight on top, both apply (mse: the stub row has only its one wrong cell)
+    both = float(onestep_loss(Fixed(plans), cond, torch.Generator().manual_seed(0), fail_weight=3, cell_weight=2))
+    assert both == pytest.approx(3 * (2 * 4 / 16) / (1 + 3))
+    _bad_weights_refused("cell_weight", "wrong sign weighted ×3", "sign")
+
+
+def test_a_cell_weight_run_saves_it_in_its_config(tmp_path):
+    data_dir = tmp_path / "data"
+    ensure_dataset(TINY_DATA, data_dir, workers=1)
+    run = tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge", onestep_cell_weight=3.0)
+    assert train(run, tmp_path / "cw", data_dir, progress=False).step == 2
+    saved = torch.load(tmp_path / "cw" / "last.pt", weights_only=False)
+    assert saved["config"]["train"]["onestep_cell_weight"] == 3.0
