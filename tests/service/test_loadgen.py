@@ -16,11 +16,13 @@ pytestmark = pytest.mark.anyio
 
 
 async def run_against_app(store, steps: int, **spec) -> tuple[dict, str]:
-    """loadgen.run against a loopback server of the test store; (result, /metrics text after)."""
+    """loadgen.run against a loopback server of the test store; (result, /metrics text after).
+    The window starts once every client has an answer, so a generous max_warmup_s costs
+    nothing on an idle machine and keeps a loaded one (every core busy) steady."""
     body = json.dumps({"maze": {"grid": MAZE}, "steps": steps, "seed": 3}).encode()
     async with loopback_server(create_app(settings(store))) as (server, port, serving):
         res = await loadgen.run({"url": f"http://127.0.0.1:{port}/plan",
-                                 "bodies_b64": [base64.b64encode(body).decode()], "max_warmup_s": 5, **spec})
+                                 "bodies_b64": [base64.b64encode(body).decode()], "max_warmup_s": 60, **spec})
         async with httpx.AsyncClient() as client:
             text = (await client.get(f"http://127.0.0.1:{port}/metrics")).text
     return res, text
