@@ -58,7 +58,10 @@ gap at a turn, a stub where another route starts), while most of a row's
 loss sits on the many cells that are on the right side of 0 but short of the
 margin.  ``fail_weight`` moves weight between rows; this moves it, inside a
 row, onto the cells that decide whether the plan passes.  A row whose plan is
-its route has no such cell, so only failing rows are changed.
+its route has no such cell, so only failing rows are changed.  Not adopted
+(session 53): the wrong-sign cells already carry about 85 % of a failing
+row's squared hinge, and from the served student V = 3 and 8 each lost its
+gate on 2,000 fresh mazes, V = 8 by more.
 
 Neither tie-break was adopted (session 52, ``docs/results/README.md``): from the served
 student, δ = 0.1 and 0.25 by noise and 0.1 and 0.3 to the right each lost its
