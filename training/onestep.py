@@ -53,11 +53,10 @@ the right-hand corner cell about 72 % of the time already.
 
 Or the cells that break the plan can count more (``cell_weight`` = V > 1): a
 cell whose sign (the served plan) disagrees with its target counts V times
-in its row's mean.  A failing plan differs from its route in a few cells (a
-gap at a turn, a stub where another route starts), while most of a row's
-loss sits on the many cells that are on the right side of 0 but short of the
-margin.  ``fail_weight`` moves weight between rows; this moves it, inside a
-row, onto the cells that decide whether the plan passes.  A row whose plan is
+in its row's mean: the cells that decide whether the plan passes (a gap at a
+turn, a stub where another route starts, a stray blob), rather than those on
+the right side of 0 but short of the margin.  ``fail_weight`` moves weight
+between rows; this moves it inside a row.  A row whose plan is
 its route has no such cell, so only failing rows are changed.  Not adopted
 (session 53): the wrong-sign cells already carry about 85 % of a failing
 row's squared hinge, and from the served student V = 3 and 8 each lost its
@@ -112,8 +111,8 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
         raise ValueError(f"lean must be an integer >= 1, got {lean!r}")
     if lean > 1 and target is not None:
         raise ValueError("lean chooses the row's own route: not with fixed targets")
-    check_fail_weight(fail_weight)
-    check_fail_weight(cell_weight, "cell_weight")
+    check_weight(fail_weight, "fail_weight")
+    check_weight(cell_weight, "cell_weight")
     check_tie_weight(tie_noise, "tie_noise")
     check_tie_weight(tie_right, "tie_right")
     if (tie_noise or tie_right) and target is not None:
@@ -146,7 +145,7 @@ def onestep_loss(model, cond: torch.Tensor, generator: torch.Generator,
     return (per_cell.mean(dim=(1, 2, 3)) * weights).sum() / weights.sum()
 
 
-def check_fail_weight(value, name: str = "fail_weight") -> None:
+def check_weight(value, name: str) -> None:
     """ValueError unless ``value`` is a number >= 1 (not a bool, not NaN)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 1:
         raise ValueError(f"{name} must be a number >= 1, got {value!r}")
@@ -178,4 +177,4 @@ def _lean_sum(model, x1: torch.Tensor, t: torch.Tensor, net_cond: torch.Tensor,
     return total
 
 
-__all__ = ["LOSSES", "check_fail_weight", "failing_rows", "onestep_loss"]
+__all__ = ["LOSSES", "check_weight", "failing_rows", "onestep_loss"]

@@ -37,7 +37,7 @@ from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
 from .distill import load_targets
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
-from .onestep import LOSSES as ONESTEP_LOSSES, check_fail_weight, onestep_loss
+from .onestep import LOSSES as ONESTEP_LOSSES, check_weight, onestep_loss
 from .onpolicy import LOSSES as ONPOLICY_LOSSES, onpolicy_loss
 from .predict import conditions, predict, score, targets
 from .reflow import load_couplings
@@ -118,12 +118,10 @@ class TrainConfig:
         if self.onestep_lean > 1 and (not self.onestep_fraction or self.onestep_targets):
             raise ValueError("onestep_lean chooses the one-step rows' own routes: it needs onestep_fraction > 0 "
                              "and no onestep_targets")
-        check_fail_weight(self.onestep_fail_weight, "onestep_fail_weight")
-        if self.onestep_fail_weight != 1 and not self.onestep_fraction:
-            raise ValueError("onestep_fail_weight weights the one-step rows: it needs onestep_fraction > 0")
-        check_fail_weight(self.onestep_cell_weight, "onestep_cell_weight")
-        if self.onestep_cell_weight != 1 and not self.onestep_fraction:
-            raise ValueError("onestep_cell_weight weights the one-step rows' cells: it needs onestep_fraction > 0")
+        for name in ("onestep_fail_weight", "onestep_cell_weight"):
+            check_weight(getattr(self, name), name)
+            if getattr(self, name) != 1 and not self.onestep_fraction:
+                raise ValueError(f"{name} weights the one-step rows: it needs onestep_fraction > 0")
         for name in ("onestep_tie_noise", "onestep_tie_right"):
             check_tie_weight(getattr(self, name), name)
             if getattr(self, name) and (not self.onestep_fraction or self.onestep_targets):
