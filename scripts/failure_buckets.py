@@ -1,6 +1,6 @@
 """Where a planner fails: invalid plans by A* route length, on validation mazes.
 
-    python scripts/failure_buckets.py MODEL [MODEL ...] [--seed 1] [--limit 300] [--steps 10]
+    python scripts/failure_buckets.py MODEL [MODEL ...] [--seed 1 [2 ...]] [--gate] [--limit 300] [--steps 10]
 
 MODEL is an exported file (``model_store/flow-48.pt``) or ``REV:PATH`` read from
 git (``HEAD:model_store/flow-48.pt``), so a candidate and the committed net can
@@ -12,6 +12,11 @@ since session 24; seeds 3 and 4 were first used in session 32, to settle flow-32
 (session 32) and 8 and 9 (session 33) confirmed or refused candidates, and 7 fed a smoke test; at 48, seeds 3 and 4
 refused a time shift in session 33); seed 0 is the eval split the tables report. For each length bucket it prints mazes, invalid plans and the failure
 rate; for the invalid plans, how many cells of the A* route the plan misses.
+
+Several seeds (``--seed 223 224 225 226``) plan each split in turn and end with
+each model's pooled row over all of them. ``--gate`` reads the first model as the
+incumbent and says of every other whether it passes the campaign's gate: pooled
+validity and single-path both at least the incumbent's, and one of them higher.
 """
 from __future__ import annotations
 
@@ -59,6 +64,21 @@ def missed_cells(arrays, outputs: np.ndarray, i: int) -> int:
     return int((route & (outputs[i] <= 0)).sum())
 
 
+def passes_gate(incumbent: list, candidate: list) -> bool:
+    """The gate on pooled results (``PlanMetrics`` over the same mazes): as many
+    valid and as many single-path plans as the incumbent, and more of one."""
+    if len(incumbent) != len(candidate):
+        raise ValueError(f"gate on different maze counts: {len(incumbent)} and {len(candidate)}")
+    counts = [(sum(m.validity for m in rs), sum(m.single_path for m in rs)) for rs in (incumbent, candidate)]
+    (v0, s0), (v1, s1) = counts
+    return v1 >= v0 and s1 >= s0 and (v1 > v0 or s1 > s0)
+
+
+def _row(row: dict) -> str:
+    return (f"validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
+            f"LR {row['length_ratio'] or float('nan'):.3f} BR {row['branch_rate']:.2f} %")
+
+
 def _read(spec: str, tmp: Path, suffix: str) -> Path:
     """The file behind spec (PATH or REV:PATH) with its suffix swapped to suffix."""
     if ":" in spec and not Path(spec).exists():
@@ -94,7 +114,10 @@ def load(spec: str, tmp: Path, guidance: bool = True):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("models", nargs="+", help="exported .pt files or REV:PATH")
-    ap.add_argument("--seed", type=int, default=1, help="maze seed (1: validation, 0: the eval split)")
+    ap.add_argument("--seed", type=int, nargs="+", default=[1],
+                    help="maze seed(s) (1: validation, 0: the eval split); several end with pooled rows")
+    ap.add_argument("--gate", action="store_true",
+                    help="the first model is the incumbent: say whether each other passes the gate (pooled)")
     ap.add_argument("--limit", type=int, default=300)
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--edges", type=int, nargs="+", default=list(EDGES),
@@ -112,22 +135,42 @@ def main() -> None:
     if len(sizes) > 1:
         raise SystemExit(f"models of different grid sizes: {sorted(sizes)}")
     size = sizes.pop()
-    arrays = generate_split(table1_config(size, seed=args.seed), "eval", workers=1)
+    if args.gate and len(modules) < 2:
+        raise SystemExit("--gate needs the incumbent and at least one candidate")
+    pooled: dict[int, list] = {k: [] for k in range(len(modules))}
+    for seed in args.seed:
+        for k, res in enumerate(report_seed(modules, size, seed, args, edges)):
+            pooled[k] += res
+    if len(args.seed) > 1 or args.gate:
+        print(f"pooled over seeds {' '.join(map(str, args.seed))} ({len(pooled[0])} mazes):")
+        for k, (spec, _) in enumerate(modules):
+            verdict = ""
+            if args.gate and k:
+                verdict = " PASS" if passes_gate(pooled[0], pooled[k]) else " fail"
+            elif args.gate:
+                verdict = " (incumbent)"
+            print(f"  {spec}: {_row(summarize(pooled[k]))}{verdict}")
+
+
+def report_seed(modules, size: int, seed: int, args, edges) -> list[list]:
+    """Plan one split with every model, print its rows; each model's PlanMetrics."""
+    arrays = generate_split(table1_config(size, seed=seed), "eval", workers=1)
     n = min(args.limit, len(arrays["walls"]))
     lengths = arrays["length"][:n]
-    print(f"{n} mazes of {size}x{size}, seed {args.seed}, {args.steps} steps; "
+    print(f"{n} mazes of {size}x{size}, seed {seed}, {args.steps} steps; "
           f"buckets by A* moves: " + ", ".join(f"{lab} {cnt}" for lab, cnt, _ in
                                                failure_table(lengths, np.ones(n, bool), edges)))
+    results = []
     for spec, (module, card) in modules:
         kind = card["kind"]
         if kind == "flow" and args.sampler != "card":
             module.flow_sampler = args.sampler
         out = predict(kind, module, arrays, n=n, steps=args.steps, seed=0)
         res = score(arrays, out)
+        results.append(res)
         valid = np.array([r.validity for r in res])
         rows = failure_table(lengths, valid, edges)
         missed = [missed_cells(arrays, out, i) for i in np.flatnonzero(~valid)]
-        row = summarize(res)
         label = ""
         if card.get("guidance"):
             entry = card["guidance"]
@@ -137,15 +180,13 @@ def main() -> None:
             members = member_calls(card)
             each = f" of {members} member calls each" if members > 1 else ""
             label += f" [{sampler_for(kind, module).name}, {calls_per_run(kind, module, args.steps)} planner calls{each}]"
-        print(f"{spec}{label}: validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
-              f"LR {row['length_ratio'] or float('nan'):.3f} BR {row['branch_rate']:.2f} %, "
-              f"{int((~valid).sum())} invalid")
+        print(f"{spec}{label}: {_row(summarize(res))}, {int((~valid).sum())} invalid")
         print("  invalid by length: " + ", ".join(
             f"{lab} {bad}/{cnt} ({100 * bad / cnt:.1f} %)" if cnt else f"{lab} 0/0" for lab, cnt, bad in rows))
         if missed:
             print(f"  A* cells missed by invalid plans: median {int(np.median(missed))}, "
                   f">= 7 in {sum(m >= 7 for m in missed)} of {len(missed)}")
-
+    return results
 
 if __name__ == "__main__":
     main()

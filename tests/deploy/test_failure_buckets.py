@@ -48,6 +48,45 @@ def test_a_model_and_its_committed_file_fail_on_the_same_mazes():
     assert [lab for lab in re.findall(r"(<8|8-11|>=12) \d+/\d+", rows[0])] == ["<8", "8-11", ">=12"]
 
 
+def _plans(*flags):
+    """PlanMetrics whose (validity, single_path) are the given pairs."""
+    from genplanner.metrics import PlanMetrics
+    return [PlanMetrics(v, sp, 0.0, None, None, None, None) for v, sp in flags]
+
+
+def test_the_gate_needs_no_loss_on_either_count_and_a_gain_on_one():
+    base = _plans((True, True), (True, False), (False, False))
+    assert not fb.passes_gate(base, base)  # a tie is not a pass
+    assert fb.passes_gate(base, _plans((True, True), (True, True), (False, False)))  # single-path +1
+    assert fb.passes_gate(base, _plans((True, True), (True, False), (True, False)))  # validity +1
+    # one more single-path plan bought with one fewer valid plan is a fail
+    assert not fb.passes_gate(_plans((True, True), (True, False), (True, False)),
+                              _plans((True, True), (True, True), (False, False)))
+    with pytest.raises(ValueError, match="different maze counts"):
+        fb.passes_gate(base, base[:2])
+
+
+def test_several_seeds_end_with_pooled_rows_and_the_gate_verdict():
+    if subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    out = subprocess.run([sys.executable, "scripts/failure_buckets.py", "model_store/diff-8.pt",
+                          "model_store/diff-8.pt", "--seed", "1", "2", "--limit", "6", "--gate"],
+                         cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert "6 mazes of 8x8, seed 1," in out and "6 mazes of 8x8, seed 2," in out
+    pooled = out.split("pooled over seeds 1 2 (12 mazes):\n", 1)[1].splitlines()
+    assert pooled[0].endswith("(incumbent)") and pooled[1].endswith(" fail"), out  # itself: a tie
+    each = re.findall(r"diff-8.pt: validity ([\d.]+) single-path ([\d.]+)", out)
+    per_seed, pooled_rows = each[:4], each[4:]
+    mean = sum(float(v) for v, _ in per_seed[::2]) / 2  # seeds of equal size pool to their mean
+    assert float(pooled_rows[0][0]) == pytest.approx(mean, abs=0.05)
+
+
+def test_a_gate_needs_a_candidate():
+    proc = subprocess.run([sys.executable, "scripts/failure_buckets.py", "model_store/diff-8.pt", "--gate"],
+                          cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode != 0 and "--gate needs the incumbent and at least one candidate" in proc.stderr
+
+
 def test_a_missing_revision_fails_loudly():
     proc = subprocess.run([sys.executable, "scripts/failure_buckets.py", "no-such-rev:model_store/flow-8.pt"],
                           cwd=ROOT, capture_output=True, text=True)
