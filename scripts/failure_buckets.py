@@ -74,8 +74,9 @@ def passes_gate(incumbent: list, candidate: list) -> bool:
     return v1 >= v0 and s1 >= s0 and (v1 > v0 or s1 > s0)
 
 
-def _row(row: dict) -> str:
-    return (f"validity {row['validity']:.1f} single-path {row['single_path']:.1f} "
+def _row(row: dict, digits: int = 1) -> str:
+    """One summary row; pooled rows of thousands of mazes take 2 digits (0.05 % a maze at 2,000)."""
+    return (f"validity {row['validity']:.{digits}f} single-path {row['single_path']:.{digits}f} "
             f"LR {row['length_ratio'] or float('nan'):.3f} BR {row['branch_rate']:.2f} %")
 
 
@@ -149,7 +150,7 @@ def main() -> None:
                 verdict = " PASS" if passes_gate(pooled[0], pooled[k]) else " fail"
             elif args.gate:
                 verdict = " (incumbent)"
-            print(f"  {spec}: {_row(summarize(pooled[k]))}{verdict}")
+            print(f"  {spec}: {_row(summarize(pooled[k]), digits=2)}{verdict}")
 
 
 def report_seed(modules, size: int, seed: int, args, edges) -> list[list]:
@@ -187,6 +188,7 @@ def report_seed(modules, size: int, seed: int, args, edges) -> list[list]:
             print(f"  A* cells missed by invalid plans: median {int(np.median(missed))}, "
                   f">= 7 in {sum(m >= 7 for m in missed)} of {len(missed)}")
     return results
+
 
 if __name__ == "__main__":
     main()
