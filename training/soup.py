@@ -39,6 +39,14 @@ def _members(part: dict) -> set[tuple[int, float]]:
     return {_fingerprint(m["step"], m["cpu_seconds"]) for m in rows}
 
 
+def _descends(part: dict, other: dict) -> bool:
+    """Whether ``part`` was trained on from ``other`` (its history starts with
+    all of ``other``'s): then ``other`` cannot contain it, whatever their
+    fingerprints say (two tiny runs can share a step and a CPU count to 0.1 s)."""
+    a, b = part["history"], other["history"]
+    return len(b) < len(a) and a[:len(b)] == b
+
+
 def soup(sources: list[Path]) -> dict:
     """A run checkpoint whose ``ema`` is the mean of the sources' EMA weights;
     it has no optimizer state or raw net, so it is a parent (``train --init``,
@@ -68,7 +76,8 @@ def soup(sources: list[Path]) -> dict:
     # a source another one already contains is paid for there
     contains = [_members(q) for q in parts]
     paid = [p for i, p in enumerate(parts)
-            if not any(i != j and _fingerprint(p["step"], p["cpu_seconds"]) in c for j, c in enumerate(contains))]
+            if not any(i != j and _fingerprint(p["step"], p["cpu_seconds"]) in c and not _descends(p, parts[j])
+                       for j, c in enumerate(contains))]
     totals = {key: lineage_cost(paid, key) for key in ("cpu_seconds", "seconds")}
     members = [{"source": str(s), "step": p["step"], "cpu_seconds": round(p["cpu_seconds"], 1)}
                for s, p in zip(sources, parts)]

@@ -92,7 +92,8 @@ def test_a_member_of_another_source_is_not_paid_for_twice(family, tmp_path):
     root, data_dir, parent, kids = family
     first = tmp_path / "s1" / "last.pt"
     write_soup([parent, *kids], first)
-    train(tiny_run("flow", steps=2, seed=4), tmp_path / "grand", data_dir, init=first, progress=False)
+    # 4 steps: no member of s1 (3 and 2 steps) can share grand's fingerprint (tiny runs' CPU counts collide at 0.1 s)
+    train(tiny_run("flow", steps=4, seed=4), tmp_path / "grand", data_dir, init=first, progress=False)
     grand = tmp_path / "grand" / "last.pt"
     s1, g = (_load(x)["cpu_seconds"] for x in (first, grand))
     assert g > s1
@@ -123,3 +124,21 @@ def test_a_lineage_shared_by_some_sources_only_is_paid_once(family, tmp_path):
     want = p + (k1 - p) + (k2 - p) + (g1 - k1) + (g2 - k1)
     assert soup([kids[1], *grand])["cpu_seconds"] == pytest.approx(want, abs=0.1)  # rows are rounded to 0.1 s
     assert soup([kids[0], *grand])["cpu_seconds"] == pytest.approx(g1 + g2 - k1, rel=1e-6)  # kid1 is their ancestor
+
+
+def test_a_run_trained_on_from_a_soup_is_paid_even_if_its_fingerprint_matches_a_member(family, tmp_path):
+    """A soup's member list cannot contain a run trained on from that soup, so
+    a fingerprint that happens to match (same step, same CPU count to 0.1 s)
+    does not make the soup swallow that run's cost."""
+    root, data_dir, parent, kids = family
+    first = tmp_path / "s1" / "last.pt"
+    write_soup([parent, *kids], first)
+    train(tiny_run("flow", steps=2, seed=7), tmp_path / "grand", data_dir, init=first, progress=False)
+    grand = tmp_path / "grand" / "last.pt"
+    g = _load(grand)
+    s1 = torch.load(first, map_location="cpu", weights_only=False)
+    s1["soup"] = s1["soup"] + [{"source": "elsewhere", "step": g["step"], "cpu_seconds": round(g["cpu_seconds"], 1)}]
+    torch.save(s1, first)  # s1 now names a member with grand's fingerprint; its history is untouched
+    assert _fingerprint(g["step"], g["cpu_seconds"]) in _members(load_parent(first))
+    assert soup([first, grand])["cpu_seconds"] == pytest.approx(g["cpu_seconds"], rel=1e-6)
+    assert soup([grand, first])["cpu_seconds"] == pytest.approx(g["cpu_seconds"], rel=1e-6)
