@@ -44,7 +44,7 @@ def _descends(part: dict, other: dict) -> bool:
     all of ``other``'s): then ``other`` cannot contain it, whatever their
     fingerprints say (two tiny runs can share a step and a CPU count to 0.1 s)."""
     a, b = part["history"], other["history"]
-    return len(b) < len(a) and a[:len(b)] == b
+    return len(common_prefix([a, b])) == len(b) < len(a)
 
 
 def soup(sources: list[Path]) -> dict:
