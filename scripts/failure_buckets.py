@@ -13,6 +13,10 @@ since session 24; seeds 3 and 4 were first used in session 32, to settle flow-32
 refused a time shift in session 33); seed 0 is the eval split the tables report. For each length bucket it prints mazes, invalid plans and the failure
 rate; for the invalid plans, how many cells of the A* route the plan misses.
 
+``--split corridors`` (or ``density-0.1``, ``density-0.2``, ``density-0.4``) plans
+the generalisation report's mazes instead (``training.generalisation``; the
+report's are ``--seed 1000``).
+
 Several seeds (``--seed 223 224 225 226``) plan each split in turn and end with
 each model's pooled row over all of them. ``--gate`` reads the first model as the
 incumbent and says of every other whether it passes the campaign's gate: pooled
@@ -40,6 +44,7 @@ from genplanner.metrics import summarize  # noqa: E402
 from genplanner.samplers import FLOW_SAMPLERS, calls_per_run, sampler_for  # noqa: E402
 from training.data import generate_split, table1_config  # noqa: E402
 from training.ensemble import member_calls  # noqa: E402
+from training.generalisation import SPLITS, generalisation_split  # noqa: E402
 from training.predict import predict, score  # noqa: E402
 
 EDGES = (30, 45, 60)  # bucket edges in A* moves: < 30, 30-44, 45-59, >= 60
@@ -119,6 +124,10 @@ def main() -> None:
                     help="maze seed(s) (1: validation, 0: the eval split); several end with pooled rows")
     ap.add_argument("--gate", action="store_true",
                     help="the first model is the incumbent: say whether each other passes the gate (pooled)")
+    ap.add_argument("--split", choices=["table1", *SPLITS], default="table1",
+                    help="table1: the Table-1 eval split of each --seed (default); otherwise a distribution "
+                         "of the generalisation report (training.generalisation), --limit mazes per --seed "
+                         "(the report's mazes are --seed 1000)")
     ap.add_argument("--limit", type=int, default=300)
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--edges", type=int, nargs="+", default=list(EDGES),
@@ -155,10 +164,14 @@ def main() -> None:
 
 def report_seed(modules, size: int, seed: int, args, edges) -> list[list]:
     """Plan one split with every model, print its rows; each model's PlanMetrics."""
-    arrays = generate_split(table1_config(size, seed=seed), "eval", workers=1)
+    if args.split == "table1":
+        arrays = generate_split(table1_config(size, seed=seed), "eval", workers=1)
+    else:
+        arrays = generalisation_split(args.split, size, args.limit, seed=seed)
     n = min(args.limit, len(arrays["walls"]))
     lengths = arrays["length"][:n]
-    print(f"{n} mazes of {size}x{size}, seed {seed}, {args.steps} steps; "
+    where = "" if args.split == "table1" else f" {args.split}"
+    print(f"{n}{where} mazes of {size}x{size}, seed {seed}, {args.steps} steps; "
           f"buckets by A* moves: " + ", ".join(f"{lab} {cnt}" for lab, cnt, _ in
                                                failure_table(lengths, np.ones(n, bool), edges)))
     results = []

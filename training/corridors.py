@@ -37,10 +37,19 @@ def corridor_split(size: int, n: int, seed: int = 0, min_length: int = 20) -> di
     """n corridor mazes as a dataset split (same arrays as training.data)."""
     rng = np.random.default_rng(seed)
     cells = (size - 1) // 2
+    longest = 2 * cells * cells - 2  # moves of a route through every open cell of the maze
+    if cells < 1 or longest < min_length:
+        raise ValueError(f"no {size}x{size} corridor maze has a route of {min_length} moves "
+                         f"(at most {max(longest, 0)}); use a larger size or a smaller min_length")
+    tries = 0
     out = {k: np.zeros((n, size, size), np.uint8) for k in ("walls", "start", "goal", "path")}
     lengths = np.zeros(n, np.int32)
     got = 0
     while got < n:
+        tries += 1
+        if tries > 1000 * n:
+            raise RuntimeError(f"{tries - 1} draws gave only {got} of {n} corridor mazes with a route of "
+                               f"{min_length}+ moves at {size}x{size}")
         walls = np.ones((size, size), dtype=bool)
         inner = dfs_maze(cells, rng)
         walls[: inner.shape[0], : inner.shape[1]] = inner

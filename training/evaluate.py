@@ -23,8 +23,10 @@ from genplanner.metrics import summarize
 from genplanner.symmetry import from_candidates, to_candidates
 from genplanner.verifier import best_of
 
-from .data import TABLE1, DataConfig, beyond_table1, ensure_dataset, generate_split, table1_config
+from .data import TABLE1, DataConfig, beyond_table1, ensure_dataset, table1_config
 from .ensemble import member_calls
+from .generalisation import SPLITS as GENERALISATION_SPLITS, generalisation_split
+from .generalisation import label as generalisation_label
 from .predict import conditions, predict, score
 
 # The paper's numbers: validity %, single-path %, length ratio, branch-rate %.
@@ -310,15 +312,10 @@ def run_eval(args) -> dict:
                f"| Mazes | {HEAD} |", "|" + "---|" * 9]
         tg = {}
         n = args.limit or 200
-        for dens in (0.1, 0.2, 0.4):
-            cfg = DataConfig(size=48, n_train=0, n_eval=n, min_length=20, density=(dens, dens), seed=1000)
-            row = evaluate("flow", loaded[0], generate_split(cfg, "eval"), 10, None) if loaded else None
-            tg[f"density-{dens}"] = row
-            md.append(_row([f"random, density {dens}"], row, None))
-        from .corridors import corridor_split
-        row = evaluate("flow", loaded[0], corridor_split(48, n, seed=1000), 10, None) if loaded else None
-        tg["corridors"] = row
-        md.append(_row(["DFS corridor mazes"], row, None))
+        for name in GENERALISATION_SPLITS:
+            row = evaluate("flow", loaded[0], generalisation_split(name, 48, n), 10, None) if loaded else None
+            tg[name] = row
+            md.append(_row([generalisation_label(name)], row, None))
         results["tables"]["generalisation"] = tg
 
     if getattr(args, "figures", False):

@@ -115,3 +115,13 @@ def test_a_guided_card_loads_its_guide_unless_told_not_to(tmp_path):
     assert isinstance(module, Guided) and module.weight == 2.0 and got["guidance"]["weight"] == 2.0
     plain, got = fb.load(str(tmp_path / "flow-8.pt"), work, guidance=False)
     assert not isinstance(plain, Guided) and "guidance" not in got
+
+
+def test_a_generalisation_split_is_planned_instead_of_table_1():
+    out = subprocess.run([sys.executable, "scripts/failure_buckets.py", "model_store/flow-16.pt",
+                          "--split", "corridors", "--seed", "1000", "--limit", "4", "--edges", "25"],
+                         cwd=ROOT, capture_output=True, text=True, check=True, timeout=300).stdout
+    assert out.startswith("4 corridors mazes of 16x16, seed 1000, 10 steps"), out
+    bad = subprocess.run([sys.executable, "scripts/failure_buckets.py", "model_store/flow-8.pt", "--split", "spirals"],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert bad.returncode != 0 and "invalid choice" in bad.stderr

@@ -81,3 +81,22 @@ def test_a_one_step_student_gets_its_own_1_step_row(tmp_path, small_48):
     assert "one-step student `flow-48-1step`" in md and "one-step, self-consistent targets" in md
     res = evaluate.run_eval(_args(root / "store", tmp_path, kinds=["flow"], steps=[10]))
     assert "flow-1step-1" not in res["tables"]["4"]  # only where the 1-step row is asked for
+
+
+@pytest.fixture(scope="module")
+def flow_store(tmp_path_factory):
+    """A tiny flow net stored as flow-48, for the generalisation report."""
+    root = tmp_path_factory.mktemp("gen")
+    train(tiny_run("flow", steps=2), root / "run", root / "data", progress=False)
+    export(root / "run" / "last.pt", root / "store", root / "data", name="flow-48", eval_mazes=2)
+    return root / "store"
+
+
+def test_the_generalisation_report_has_a_row_per_distribution_of_the_limit(flow_store, small_48, tmp_path):
+    from training.generalisation import SPLITS
+
+    res = evaluate.run_eval(_args(flow_store, tmp_path, tables=["generalisation"], limit=2))
+    rows = res["tables"]["generalisation"]
+    assert list(rows) == list(SPLITS) and all(r["n"] == 2 for r in rows.values())
+    md = (tmp_path / "tables_generalisation_size48.md").read_text()
+    assert "| DFS corridor mazes |" in md and "| random, density 0.4 |" in md
