@@ -16,13 +16,17 @@ from training.export import export
 from training.train import train
 
 
+def _tiny_store(root, kind: str):
+    """A store holding one tiny net of this kind as KIND-48 (the nets are fully convolutional)."""
+    train(tiny_run(kind, steps=2), root / "run", root / "data", progress=False)
+    export(root / "run" / "last.pt", root / "store", root / "data", name=f"{kind}-48", eval_mazes=2)
+    return root / "store"
+
+
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
-    """A tiny DDPM net stored as diff-48 (the nets are fully convolutional)."""
-    root = tmp_path_factory.mktemp("t4")
-    train(tiny_run("diff", steps=2), root / "run", root / "data", progress=False)
-    export(root / "run" / "last.pt", root / "store", root / "data", name="diff-48", eval_mazes=2)
-    return root / "store"
+    """A tiny DDPM net stored as diff-48."""
+    return _tiny_store(tmp_path_factory.mktemp("t4"), "diff")
 
 
 @pytest.fixture
@@ -86,10 +90,7 @@ def test_a_one_step_student_gets_its_own_1_step_row(tmp_path, small_48):
 @pytest.fixture(scope="module")
 def flow_store(tmp_path_factory):
     """A tiny flow net stored as flow-48, for the generalisation report."""
-    root = tmp_path_factory.mktemp("gen")
-    train(tiny_run("flow", steps=2), root / "run", root / "data", progress=False)
-    export(root / "run" / "last.pt", root / "store", root / "data", name="flow-48", eval_mazes=2)
-    return root / "store"
+    return _tiny_store(tmp_path_factory.mktemp("gen"), "flow")
 
 
 def test_the_generalisation_report_has_a_row_per_distribution_of_the_limit(flow_store, small_48, tmp_path):
