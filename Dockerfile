@@ -31,6 +31,9 @@ ENV PATH=/opt/venv/bin:$PATH \
     GENPLANNER_MAX_WAIT_MS=2
 COPY --from=build /opt/venv /opt/venv
 COPY model_store/ /app/model_store/
+# Convert every model for the default runtime (ONNX Runtime) now, into the store's
+# cache, so a container starts from the cache instead of exporting (genplanner.runtimes).
+RUN python -m genplanner.runtimes /app/model_store
 RUN useradd --system --uid 10001 --home-dir /app genplanner
 USER genplanner
 WORKDIR /app

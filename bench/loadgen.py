@@ -113,7 +113,8 @@ async def run(spec: dict) -> dict:
                 timing = None
                 if r.status_code == 200 and r.headers.get("content-type", "").startswith("application/json"):
                     data = r.json()
-                    timing = dict(data.get("timing_ms", {}), validity=data.get("validity"))
+                    timing = dict(data.get("timing_ms", {}), validity=data.get("validity"),
+                                  single_path=data.get("single_path"), drawn=data.get("drawn"))
                 records.append((start, time.monotonic(), r.status_code, timing))
                 answered.add(w)
 
@@ -174,6 +175,9 @@ async def run(spec: dict) -> dict:
             "latencies_ms": sorted(lat),
             "server_ms": {"queue": mean("queue"), "compute": mean("compute"), "total": mean("total")},
             "valid_fraction": (sum(bool(t.get("validity")) for t in timings) / len(timings)) if timings else None,
+            "single_path_fraction": (sum(bool(t.get("single_path")) for t in timings) / len(timings))
+            if timings else None,
+            "drawn_mean": mean("drawn"),
             "window_rows": window_rows, "window_calls": window_calls, "window_rows_s": rows_s,
             "steady": len(answered) == clients, "wall_s": time.monotonic() - t0,
             # the load generator's own CPU seconds inside the window (it shares the CPUs with the server)

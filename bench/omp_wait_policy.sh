@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Session-4 experiment (docs/benchmarks_omp_wait_policy.md); writes to /tmp/exp/.
+# An experiment of 2026-12-15 (docs/benchmarks_omp_wait_policy.md); writes to /tmp/exp/.
 # flow-16 at 1 and 128 clients, default OMP vs passive wait policy (idle machine only)
 cd "$(dirname "$0")/.." && mkdir -p /tmp/exp
 for pol in default PASSIVE; do

@@ -19,7 +19,15 @@ What it measures (issue 5), all in one run on one machine:
 3. best-of-K (K = 1, 4, 8) throughput, latency and validity;
 4. A* (``genplanner.astar``) on the same mazes, and the other per-request CPU
    work of the service (grid parsing, scoring, JSON), in µs;
-5. the hostile inputs, overload, deadline and shutdown table (bench.hostile_inputs).
+5. the hostile inputs, overload, deadline and shutdown table (bench.hostile_inputs);
+6. how close that is to the machine (issue 67): the fp32 matmul rate
+   (``torch.mm`` 2048 x 2048) beside each runtime's GFLOP/s per batch size; the
+   single-client p50 on each runtime (``GENPLANNER_RUNTIME``: the main servers
+   run the first of ``--runtimes``, one more batching-on server per other
+   runtime); the served batching gain on vs off beside the raw model's own gain
+   between batch 1 and the batch the server formed; and the verified preset
+   (``--preset``: early-stopped best-of-K, ``genplanner.early_stop``) beside
+   the default request, single client: compute per plan and p50.
 
 Sizes: for each ``--sizes`` entry the model of that size, else the largest of
 the kind below it (the report says which).  Mazes: the Table-1 eval
@@ -46,9 +54,14 @@ if __package__ in (None, ""):  # `python bench/serve_bench.py`
 from bench import hostile_inputs  # noqa: E402
 from bench.common import (ROOT, Server, histogram_delta, machine, maze_pool, percentile, pick_model,  # noqa: E402
                           plan_body, scrape, store_cards, subset_store, wait_idle)
+from genplanner.runtimes import CACHE_DIR, DEFAULT_RUNTIME, RUNTIMES, cpu_features  # noqa: E402
 
 BATCH_ON, BATCH_OFF = 64, 1
 TARGET_RATIO, TARGET_P99_X, TARGET_FLOOR = 4.0, 2.0, 0.80
+# issue 67: default runtime p50 / torchscript p50; best raw GFLOP/s / matmul; served gain / raw gain;
+# the preset's compute per plan and p50 over the default request's
+TARGET_RUNTIME_P50, TARGET_MATMUL, TARGET_GAIN, TARGET_PRESET = 0.6, 0.90, 0.8, 0.25
+PRESET = "model=flow-48-1step samples=16 early_stop=true"  # the verified preset (docs/benchmarks.md)
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -73,6 +86,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, help="markdown report (default docs/benchmarks.md)")
     p.add_argument("--json", type=Path, help="results (default bench/results.json)")
     p.add_argument("--no-hostile", action="store_true", help="skip the hostile-inputs / overload table")
+    p.add_argument("--runtimes", nargs="+", choices=RUNTIMES, default=[DEFAULT_RUNTIME, "torchscript"],
+                   help="GENPLANNER_RUNTIME of the main (on / off) servers first, then the runtimes compared at "
+                        "1 client and in the raw floor (default: %(default)s)")
+    p.add_argument("--preset", default=PRESET, help="the verified preset's request options, 'key=value ...' "
+                   "('none' to skip; default: %(default)r)")
     a = p.parse_args(argv)
     a.argv = list(sys.argv[1:] if argv is None else argv)
     q = a.quick
@@ -148,33 +166,90 @@ def log(msg: str) -> None:
 
 # --- the floor: FLOPs and raw model-call time ----------------------------------------
 
-def raw_floor(store: Path, name: str, card: dict, steps: int, batches: list[int], threads: int,
-              mazes, min_time_s: float) -> dict:
-    """FLOPs per call and the median time of one sampler step (the work of one
-    batched model call in the server) at each batch size, in this process."""
+def parse_options(text: str | None) -> dict | None:
+    """'model=flow-48 samples=16 early_stop=true' -> request options (ints and booleans typed); None for 'none'."""
+    if not text or text.strip().lower() == "none":
+        return None
+    out = {}
+    for item in text.split():
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--preset: {item!r} is not key=value")
+        out[key] = {"true": True, "false": False}.get(value.lower(), int(value) if value.isdigit() else value)
+    if "model" not in out:
+        raise SystemExit(f"--preset must name its model, got {text!r}")
+    return out
+
+
+def planner_flops(store: Path, name: str, card: dict) -> int:
+    """FLOPs of one network call (batch 1) of the planner as the service loads it."""
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
-    from genplanner import exported, selfcond
+    from genplanner import selfcond
+    from genplanner.guidance import load_planner
+
+    module, card = load_planner(store / f"{name}.pt", card)
+    n = int(card["grid_size"])
+    cond = selfcond.input_for(module, torch.zeros(1, 3, n, n))
+    with torch.inference_mode(), FlopCounterMode(display=False) as fc:
+        module(torch.randn(1, 1, n, n), torch.ones(1), cond)
+    return int(fc.get_total_flops())
+
+
+def matmul_rate(threads: int, n: int = 2048, min_time_s: float = 2.0) -> float:
+    """The fp32 matmul rate of this machine, GFLOP/s: the median of ``torch.mm``
+    of two n x n float32 matrices (2 n^3 FLOPs) on ``threads`` threads."""
+    import torch
+
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(2):
+        torch.mm(a, b)
+    times, end = [], time.perf_counter() + min_time_s
+    while len(times) < 5 or time.perf_counter() < end:
+        t0 = time.perf_counter()
+        torch.mm(a, b)
+        times.append(time.perf_counter() - t0)
+    return 2 * n ** 3 / statistics.median(times) / 1e9
+
+
+def raw_floor(store: Path, name: str, card: dict, steps: int, batches: list[int], threads: int,
+              mazes, min_time_s: float, runtime: str = "torchscript", cache_dir: Path | None = None) -> dict:
+    """FLOPs per call and the median time of one sampler step (the work of one
+    batched model call in the server) at each batch size, in this process, of
+    the planner as the service loads it (a guided planner with its guide) on
+    ``runtime`` (``genplanner.runtimes``)."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from genplanner import runtimes, selfcond
+    from genplanner.guidance import load_planner
     from genplanner.samplers import SAMPLERS
 
     torch.set_num_threads(threads)
-    module = exported.load(store / f"{name}.pt")
+    pt = store / f"{name}.pt"
+    scripted, card = load_planner(pt, card)
+    guide = card.get("guidance")
+    done = runtimes.convert(scripted, runtime, int(card["grid_size"]), threads, pt,
+                            pt.parent / guide["guide"] if guide else None, cache_dir, card)
+    module = done.module
     sampler = SAMPLERS[card["kind"]]
     n = int(card["grid_size"])
     conds = selfcond.input_for(module, torch.stack([torch.from_numpy(m.padded(n, n).condition()) for m in mazes]))
     sched = sampler.schedule(steps)
-    out = {"grid_size": n, "params": card.get("parameters"), "threads": threads, "step_ms": {}}
+    out = {"grid_size": n, "params": card.get("parameters"), "threads": threads, "step_ms": {},
+           "runtime": done.runtime, "runtime_note": done.fallback}
     with torch.inference_mode():
         x1 = torch.randn(1, 1, n, n)
-        with FlopCounterMode(display=False) as fc:
-            module(x1, sched[:1], conds[:1])
+        with FlopCounterMode(display=False) as fc:  # counted on the TorchScript planner: the same maths
+            scripted(x1, sched[:1], conds[:1])
         out["flops_per_row"] = int(fc.get_total_flops())
         for b in sorted(set(batches)):
             cond = conds[torch.arange(b) % len(conds)]
             x = torch.randn(b, 1, n, n)
             t, t_next = sched[:1].expand(b), sched[1:2].expand(b)
-            for _ in range(3):  # TorchScript profiles the first calls of a shape
+            for _ in range(3):  # TorchScript profiles the first calls of a shape; ONNX Runtime plans its memory
                 sampler.step(module, x, cond, t, t_next)
             times, t_end = [], time.perf_counter() + min_time_s
             while len(times) < 3 or time.perf_counter() < t_end:
@@ -242,7 +317,9 @@ def main(argv=None) -> int:
         return 1
     for n in notes:
         log(n)
-    store = subset_store(args.store, chosen)
+    preset = parse_options(args.preset)
+    extra = [preset["model"]] if preset and preset["model"] in cards and preset["model"] not in chosen else []
+    store = subset_store(args.store, chosen + extra)
     try:
         return _run(args, info, cards, chosen, notes, store, t_start)
     finally:
@@ -250,12 +327,14 @@ def main(argv=None) -> int:
 
 
 def _run(args, info, cards, chosen, notes, store, t_start) -> int:
+    preset = parse_options(args.preset)
     pools = {int(cards[n]["grid_size"]): None for n in chosen}
     for size in pools:
         pools[size] = maze_pool(size, args.mazes)
     results = {"machine": info, "command": "python -m bench.serve_bench " + " ".join(args.argv),
                "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
-               "model_notes": notes, "models": {}, "load": [], "best_of_k": [], "floor": {}, "cpu_work_us": {}}
+               "model_notes": notes, "models": {}, "load": [], "best_of_k": [], "floor": {}, "cpu_work_us": {},
+               "runtime_p50": [], "floors": {}, "preset": None}
     for n in chosen:
         c = cards[n]
         results["models"][n] = {"kind": c["kind"], "grid_size": c["grid_size"], "sampler": c.get("sampler"),
@@ -267,12 +346,23 @@ def _run(args, info, cards, chosen, notes, store, t_start) -> int:
                   "GENPLANNER_MAX_STEPS": str(max(50, args.steps))}
     if args.max_wait_ms is not None:
         common_env["GENPLANNER_MAX_WAIT_MS"] = str(args.max_wait_ms)
+    # converted nets are cached by the .pt's sha256: the store's own cache serves the subset store
+    cache = args.store / CACHE_DIR
+    common_env.update(GENPLANNER_RUNTIME_CACHE=str(cache), GENPLANNER_RUNTIME=args.runtimes[0])
     on = Server(store, dict(common_env, GENPLANNER_MAX_BATCH_ROWS=str(BATCH_ON)), name="batching-on")
     off = Server(store, dict(common_env, GENPLANNER_MAX_BATCH_ROWS=str(BATCH_OFF)), name="batching-off")
+    refs = {rt: Server(store, dict(common_env, GENPLANNER_MAX_BATCH_ROWS=str(BATCH_ON), GENPLANNER_RUNTIME=rt),
+                       name=f"runtime-{rt}") for rt in dict.fromkeys(args.runtimes[1:]) if rt != args.runtimes[0]}
     try:
-        log("starting the two servers")
+        log(f"starting the servers ({args.runtimes[0]} batching on / off; {', '.join(refs) or 'no other runtime'})")
+        t0 = time.monotonic()
         on.start()
+        results["startup_s"] = {args.runtimes[0]: round(time.monotonic() - t0, 1)}
         off.start()
+        for rt, srv in refs.items():
+            t0 = time.monotonic()
+            srv.start()
+            results["startup_s"][rt] = round(time.monotonic() - t0, 1)
         for name in chosen:
             size = int(cards[name]["grid_size"])
             bodies = [plan_body(m, name, args.steps, 1, i) for i, m in enumerate(pools[size])]
@@ -284,6 +374,26 @@ def _run(args, info, cards, chosen, notes, store, t_start) -> int:
                     results["load"].append(r)
                     log(f"  {fmt(plan_rate(r), 2)} plans/s ({fmt(r['throughput_rps'], 2)} answers/s), p50 {fmt(r['latency_ms']['p50'])} ms, "
                         f"p99 {fmt(r['latency_ms']['p99'])} ms, mean batch {fmt(r['batch_rows']['mean'])}")
+            bodies = [plan_body(m, name, args.steps, 1, i) for i, m in enumerate(pools[size])]
+            for rt, srv in [(args.runtimes[0], on), *refs.items()]:  # one client on each runtime
+                if rt == args.runtimes[0] and 1 in args.clients:
+                    r = dict(_load(results, name, "on", 1))
+                else:
+                    log(f"{name}: 1 client, runtime {rt}")
+                    r = run_load(srv, name, bodies, 1, args)
+                    r.update(model=name, batching="on", samples=1, steps=args.steps)
+                r["runtime"] = rt
+                results["runtime_p50"].append(r)
+        if preset:
+            size = int(cards[preset["model"]]["grid_size"])
+            pool = pools.get(size) or maze_pool(size, args.mazes)
+            bodies = [json.dumps(dict(json.loads(plan_body(m, preset["model"], 1, 1, i)), **preset)).encode()
+                      for i, m in enumerate(pool)]
+            log(f"the verified preset {args.preset!r}: 1 client, batching on")
+            r = run_load(on, preset["model"], bodies, 1, args)
+            r.update(options=preset, grid_size=size)
+            results["preset"] = r
+            results["preset_flops_per_call"] = planner_flops(store, preset["model"], cards[preset["model"]])
         flows = [n for n in chosen if cards[n]["kind"] == "flow"] or chosen
         kname = max(flows, key=lambda n: cards[n]["grid_size"])
         ksize = int(cards[kname]["grid_size"])
@@ -298,6 +408,8 @@ def _run(args, info, cards, chosen, notes, store, t_start) -> int:
     finally:
         on.stop()
         off.stop()
+        for srv in refs.values():
+            srv.stop()
 
     # the floor, measured with the servers gone (nothing else of ours running)
     for name in chosen:
@@ -305,15 +417,21 @@ def _run(args, info, cards, chosen, notes, store, t_start) -> int:
         formed = [round(r["batch_rows"]["mean"]) for r in results["load"]
                   if r["model"] == name and r["batching"] == "on" and r["batch_rows"]["mean"]]
         batches = ([1, 8, 64] if args.quick else [1, 2, 4, 8, 16, 32, 64]) + formed
-        log(f"{name}: raw model-call time at batch {sorted(set(batches))}")
-        results["floor"][name] = raw_floor(store, name, cards[name], args.steps, batches, args.threads,
-                                           pools[size], 0.3 if args.quick else 1.5)
+        for rt in dict.fromkeys(args.runtimes):
+            log(f"{name}: raw model-call time at batch {sorted(set(batches))}, runtime {rt}")
+            results["floors"].setdefault(rt, {})[name] = raw_floor(
+                store, name, cards[name], args.steps, batches, args.threads, pools[size],
+                0.3 if args.quick else 1.5, rt, args.store / CACHE_DIR)
+        results["floor"][name] = results["floors"][args.runtimes[0]][name]  # what the servers ran
+    log("fp32 matmul rate (torch.mm 2048 x 2048)")
+    results["matmul_gflops"] = matmul_rate(args.threads, min_time_s=0.5 if args.quick else 2.0)
+    results["cpu_features"] = cpu_features()
     for size, mazes in pools.items():
         results["cpu_work_us"][str(size)] = cpu_work_us(mazes)
     if not args.no_hostile:
         log("hostile inputs, overload, deadline, shutdown")
         results["hostile"] = hostile_inputs.collect(args.store)
-    results["targets"] = targets(results, args)
+    results["targets"] = machine_targets(results, args) + targets(results, args)
     results["elapsed_s"] = round(time.time() - t_start, 1)
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(results, indent=1, default=str))
@@ -407,6 +525,158 @@ def targets(results, args) -> list[dict]:
     return out
 
 
+def _runtime_run(results, model: str, runtime: str):
+    for r in results.get("runtime_p50", []):
+        if r["model"] == model and r["runtime"] == runtime:
+            return r
+    return None
+
+
+def batching_gain(results, model: str, clients: int) -> dict | None:
+    """Served plans/s batching on / off at ``clients``, beside the raw model's
+    plans/s at the batch the server formed / at batch 1 (what a zero-overhead
+    server would gain)."""
+    a, b, fl = _load(results, model, "on", clients), _load(results, model, "off", clients), results["floor"].get(model)
+    if not (a and b and fl and plan_rate(a) and plan_rate(b) and a["batch_rows"]["mean"]):
+        return None
+    batch = str(round(a["batch_rows"]["mean"]))
+    if batch not in fl["plans_per_s"] or "1" not in fl["plans_per_s"]:
+        return None
+    served, raw = plan_rate(a) / plan_rate(b), fl["plans_per_s"][batch] / fl["plans_per_s"]["1"]
+    return {"batch": int(batch), "served": served, "raw": raw, "ratio": served / raw}
+
+
+def best_rate(fl: dict) -> tuple[str, float]:
+    """(batch, GFLOP/s) of the raw floor's best batch."""
+    b = max(fl["gflops_per_s"], key=lambda k: fl["gflops_per_s"][k])
+    return b, fl["gflops_per_s"][b]
+
+
+def preset_figures(results, args) -> dict | None:
+    """The verified preset beside the default request (1 client, the main runtime):
+    compute per plan (candidates drawn x steps x FLOPs per call) and p50."""
+    p = results.get("preset")
+    if not p or not p.get("latency_ms", {}).get("p50"):
+        return None
+    opts = p["options"]
+    default = next((n for n, c in results["models"].items()  # the default flow model of the preset's grid
+                    if c["kind"] == "flow" and int(c["grid_size"]) == p["grid_size"]), None)
+    d, fl = _load(results, default, "on", 1), results["floor"].get(default)
+    if not d or not fl or not d["latency_ms"]["p50"]:
+        return None
+    steps = int(opts.get("steps") or 1)
+    drawn = p.get("drawn_mean") or opts.get("samples", 1)
+    gflop = drawn * steps * results["preset_flops_per_call"] / 1e9
+    gflop_default = args.steps * fl["flops_per_row"] / 1e9
+    return {"default": default, "drawn": drawn, "calls": drawn * steps, "gflop": gflop,
+            "gflop_default": gflop_default, "compute_ratio": gflop / gflop_default,
+            "p50": p["latency_ms"]["p50"], "p50_default": d["latency_ms"]["p50"],
+            "p50_ratio": p["latency_ms"]["p50"] / d["latency_ms"]["p50"], "valid": p.get("valid_fraction"),
+            "single_path": p.get("single_path_fraction"), "answers": p.get("ok_in_window")}
+
+
+def machine_targets(results, args) -> list[dict]:
+    """Issue 67's targets: how close the service comes to the machine."""
+    out, main_rt = [], args.runtimes[0]
+    mm = results.get("matmul_gflops")
+    for model in results["models"]:
+        a, b = _runtime_run(results, model, main_rt), _runtime_run(results, model, "torchscript")
+        if main_rt != "torchscript" and a and b and a["latency_ms"]["p50"] and b["latency_ms"]["p50"]:
+            x = a["latency_ms"]["p50"] / b["latency_ms"]["p50"]
+            out.append({"target": f"single-client p50, {args.steps} steps: {main_rt} / torchscript <= "
+                                  f"{TARGET_RUNTIME_P50:g}x", "model": model,
+                        "value": f"{a['latency_ms']['p50']:.0f} / {b['latency_ms']['p50']:.0f} ms = {x:.2f}x",
+                        "verdict": "met" if x <= TARGET_RUNTIME_P50 else "not met"})
+        fl = results["floors"].get(main_rt, {}).get(model)
+        if fl and mm:
+            batch, rate = best_rate(fl)
+            out.append({"target": f"raw batched throughput at the best batch >= {TARGET_MATMUL:.0%} of the fp32 "
+                                  f"matmul rate ({main_rt})", "model": model,
+                        "value": f"{rate:.1f} / {mm:.1f} GFLOP/s at batch {batch} = {rate / mm:.0%}",
+                        "verdict": "met" if rate / mm >= TARGET_MATMUL else "not met"})
+        for c in [c for c in args.clients if c == 32]:
+            g = batching_gain(results, model, c)
+            if g:
+                out.append({"target": f"served batching gain (on / off) at {c} clients >= {TARGET_GAIN:g}x the raw "
+                                      "gain (batch formed / batch 1)", "model": model,
+                            "value": f"{g['served']:.2f}x / {g['raw']:.2f}x at batch {g['batch']} = {g['ratio']:.2f}",
+                            "verdict": "met" if g["ratio"] >= TARGET_GAIN else "not met"})
+    f = preset_figures(results, args)
+    if f:
+        out.append({"target": f"verified preset: compute per plan <= {TARGET_PRESET:g}x the default's",
+                    "model": f"{args.preset}", "value": f"{f['gflop']:.2f} / {f['gflop_default']:.2f} GFLOP "
+                                                        f"= {f['compute_ratio']:.2f}x",
+                    "verdict": "met" if f["compute_ratio"] <= TARGET_PRESET else "not met"})
+        out.append({"target": f"verified preset: single-client p50 <= {TARGET_PRESET:g}x the default's",
+                    "model": f"{args.preset}", "value": f"{f['p50']:.0f} / {f['p50_default']:.0f} ms "
+                                                        f"= {f['p50_ratio']:.2f}x",
+                    "verdict": "met" if f["p50_ratio"] <= TARGET_PRESET else "not met"})
+    return out
+
+
+def machine_report(results, args) -> list[str]:
+    """The section on how close the service comes to the machine (issue 67)."""
+    mm, feats, main_rt = results.get("matmul_gflops"), results.get("cpu_features") or {}, args.runtimes[0]
+    rts = list(dict.fromkeys(args.runtimes))
+    L = ["", "## How close to the machine", "",
+         f"fp32 matmul rate: **{fmt(mm)} GFLOP/s** (`torch.mm`, 2048 x 2048 float32, {args.threads} threads, median, "
+         "in the bench process with the servers stopped). CPU: AVX2 "
+         f"{'yes' if feats.get('avx2') else 'no'}, AVX-512 {'yes' if feats.get('avx512') else 'no'}, AMX "
+         f"{'yes' if feats.get('amx_bf16') else 'no'}"
+         + (" — no AMX, so bf16 matmuls would be emulated: every runtime runs fp32." if not feats.get("amx_bf16")
+            else " — AMX: bf16 could win here; not measured by this run, every runtime runs fp32.")
+         + " Server start-up to ready: "
+         + ", ".join(f"{k} {v:g} s" for k, v in (results.get("startup_s") or {}).items()) + " "
+         "(every model of the subset store loaded, converted from the cache and warmed up).", "",
+         "Raw sampler steps per runtime (`genplanner.runtimes`, the planner as the service loads it): step ms, "
+         "GFLOP/s and the share of the matmul rate.", ""]
+    for name in results["models"]:
+        fls = {rt: results["floors"].get(rt, {}).get(name) for rt in rts}
+        if not all(fls.values()):
+            continue
+        notes = [f"{rt}: {fl['runtime_note']}" for rt, fl in fls.items() if fl.get("runtime_note")]
+        L += [f"### {name}: {fls[rts[0]]['flops_per_row'] / 1e6:,.1f} MFLOP per row per call"
+              + (f" ({'; '.join(notes)})" if notes else ""), "",
+              "| batch | " + " | ".join(f"{rt} ms | {rt} GFLOP/s | share" for rt in rts) + " |",
+              "|---|" + "---|---|---|" * len(rts)]
+        for b in sorted(fls[rts[0]]["step_ms"], key=int):
+            cells = []
+            for rt in rts:
+                ms, g = fls[rt]["step_ms"].get(b), fls[rt]["gflops_per_s"].get(b)
+                cells += [fmt(ms, 2), fmt(g, 1), f"{g / mm:.0%}" if g and mm else "-"]
+            L.append(f"| {b} | " + " | ".join(cells) + " |")
+        L.append("")
+    L += ["Single client, batching on, one server per runtime (latencies ms, client side):", "",
+          "| model | runtime | p50 | p95 | plans/s |", "|---|---|---|---|---|"]
+    for r in results.get("runtime_p50", []):
+        L.append(f"| {r['model']} | {r['runtime']} | {fmt(r['latency_ms']['p50'], 0)} | "
+                 f"{fmt(r['latency_ms']['p95'], 0)} | {fmt(r['throughput_rps'], 2)} |")
+    L += ["", f"Batching gain ({main_rt}): served plans/s batching on / off, beside the raw model's plans/s at the "
+          "batch the server formed / at batch 1.", "",
+          "| model | clients | batch formed | served on / off | raw batch / batch 1 | served / raw |",
+          "|---|---|---|---|---|---|"]
+    for name in results["models"]:
+        for c in args.clients:
+            g = batching_gain(results, name, c) if c > 1 else None
+            if g:
+                L.append(f"| {name} | {c} | {g['batch']} | {g['served']:.2f}x | {g['raw']:.2f}x | {g['ratio']:.2f} |")
+    f = preset_figures(results, args)
+    if f:
+        L += ["", f"### The verified preset beside the default request (1 client, {main_rt})", "",
+              f"Preset: `{args.preset}` (`early_stop`: candidates in waves of 1, 1, 2, 4, ..., stop after the first "
+              "valid single-path one; `genplanner.early_stop`). Quality on the whole eval split: "
+              "`docs/benchmarks_verified_presets.md`; `valid` here = the answers of this run's window "
+              f"({args.mazes} mazes, repeated).", "",
+              "| request | candidates drawn | network calls | GFLOP per plan | p50 ms | valid | single-path |",
+              "|---|---|---|---|---|---|---|",
+              f"| default ({f['default']}, 1 sample, {args.steps} steps) | 1 | {args.steps} | "
+              f"{f['gflop_default']:.2f} | {f['p50_default']:.0f} | - | - |",
+              f"| preset | {f['drawn']:.2f} | {f['calls']:.2f} | {f['gflop']:.2f} | {f['p50']:.0f} | "
+              f"{fmt(100 * f['valid'] if f['valid'] is not None else None)}% | "
+              f"{fmt(100 * f['single_path'] if f['single_path'] is not None else None)}% |"]
+    return L
+
+
 def report(results, args) -> str:
     m = results["machine"]
     L = ["# Benchmarks", "",
@@ -452,6 +722,8 @@ def report(results, args) -> str:
           "| target | model | measured | verdict | raw model calls |", "|---|---|---|---|---|"]
     for t in results["targets"]:
         L.append(f"| {t['target']} | {t['model']} | {t['value']} | **{t['verdict']}** | {t.get('bound') or '-'} |")
+
+    L += machine_report(results, args)
 
     L += ["", "## Throughput and latency: batching on vs off", "",
           "Latencies in ms, client side (connection, JSON, queue and sampling). `batch` = mean rows per model "

@@ -92,34 +92,17 @@ def astar(blocked: np.ndarray, start: Cell, goal: Cell, cost: np.ndarray | None 
     return None
 
 
-def check_tie_weight(value, name: str = "right") -> float:
-    """``value`` if it is a number in [0, 1] (not a bool, not NaN), else
-    ValueError: a weight that breaks ties among the routes an estimate holds
-    about equal, kept below 1 so it never outweighs a clear estimate."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
-        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
-    return value
-
-
-def belief_costs(belief: np.ndarray, right: float = 0.0) -> np.ndarray:
+def belief_costs(belief: np.ndarray) -> np.ndarray:
     """Per-cell costs 1 + eps * (1 - p) for a plan estimate ``belief`` (H, W) in
     [-1, 1] (p = (belief + 1) / 2, clipped to [0, 1]; +1 = on the path), with
     eps = 1 / (H W + 1): a route's extra cost is below 1, so :func:`astar` with
     these costs still returns a route of the fewest moves, and among those the
-    one through the cells the estimate favours most.
-
-    right: δ >= 0, a lean to the right: each column further right counts as δ
-    more belief (cost 1 + eps * (1 - p + δ/2 * (W - 1 - col)), eps shrunk to keep
-    the extra below 1), so of two routes the estimate holds about equal, the
-    one further right wins; 0 = the estimate alone."""
+    one through the cells the estimate favours most."""
     b = np.asarray(belief, dtype=np.float64)
     if b.ndim != 2:
         raise ValueError(f"belief must be (H, W), got shape {b.shape}")
-    check_tie_weight(right)
     p = np.clip((np.nan_to_num(b, nan=-1.0) + 1) / 2, 0.0, 1.0)
-    w = b.shape[1]
-    lean = right / 2 * (w - 1 - np.arange(w, dtype=np.float64))
-    return 1.0 + (1.0 - p + lean) / ((1 + right * (w - 1) / 2) * (b.size + 1))
+    return 1.0 + (1.0 - p) / (b.size + 1)
 
 
 def route_mask(route: list[Cell], shape: tuple[int, int]) -> np.ndarray:

@@ -7,7 +7,7 @@ weight rounded to float16 is off by at most 2^-11 of itself (by under 3e-8 for
 the few below 6e-5 in magnitude, which float16 holds as subnormals).
 A float32 file (every model exported before this format) loads unchanged.
 Every reader of ``model_store/*.pt`` goes through ``load``: training (eval,
-export, --init, reflow), the service, the benchmarks.
+export, --init, ensemble, guide), the service, the benchmarks.
 """
 from __future__ import annotations
 

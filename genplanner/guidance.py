@@ -84,8 +84,6 @@ class Guided(torch.nn.Module):
         if selfcond.wants(guide) and not selfcond.wants(good):
             raise ValueError("a self-conditioned guide needs a self-conditioned planner (it takes x̂_0 as input)")
         self.self_cond = selfcond.wants(good)
-        self.time_shift = samplers.time_shift(good)  # the planner's schedule (samplers.schedule_for)
-        self.flow_sampler = getattr(good, "flow_sampler", "euler")  # and its sampler (samplers.sampler_for)
         self._strip = self.self_cond and not selfcond.wants(guide)
 
     def for_steps(self, steps: int):
@@ -167,51 +165,31 @@ def load_guide(pt_path: Path, card: dict) -> torch.nn.Module | None:
     return exported.load(path)
 
 
-def card_time_shift(card: dict) -> float:
-    """The card's ``time_shift`` (1 when it names none: the uniform schedule);
-    RuntimeError for a bad value, or a shift on a model that is not a flow."""
-    try:
-        shift = samplers.check_time_shift(card.get("time_shift", 1.0))
-    except ValueError as e:
-        raise RuntimeError(f"model card {card.get('name')!r}: {e}") from None
-    if shift != 1.0 and card.get("kind") != "flow":
-        raise RuntimeError(f"model card {card.get('name')!r}: time_shift applies to flow models only, "
-                           f"not {card.get('kind')!r}")
-    return shift
-
-
-def card_sampler(card: dict) -> str:
-    """The card's ``sampler`` (its kind's default when it names none);
-    RuntimeError for one its kind cannot run."""
-    kind = card.get("kind")
-    name = card.get("sampler", samplers.SAMPLERS[kind].name if kind in samplers.SAMPLERS else None)
-    try:
-        return samplers.check_sampler(kind, name)
-    except ValueError as e:
-        raise RuntimeError(f"model card {card.get('name')!r}: {e}") from None
-
-
-def with_sampling(module, card: dict):
-    """``module`` carrying its card's time shift (``samplers.schedule_for``
-    reads it) and, for a flow model, its sampler (``samplers.sampler_for``);
-    unchanged when the card names the defaults."""
-    shift = card_time_shift(card)
-    sampler = card_sampler(card)
-    if shift != 1.0:
-        module.time_shift = shift
-    if card.get("kind") == "flow" and sampler != "euler":
-        module.flow_sampler = sampler
-    return module
+def check_sampling(card: dict) -> None:
+    """RuntimeError for a card that asks to be sampled in a way this code has
+    no sampler for: a kind outside ``samplers.SAMPLERS``, a ``sampler`` other
+    than its kind's, or an Euler ``time_shift`` other than 1 (a Heun sampler
+    and the time shift were measured, refused and removed: docs/experiments/)."""
+    kind, name = card.get("kind"), card.get("name")
+    if kind not in samplers.SAMPLERS:
+        raise RuntimeError(f"model card {name!r}: kind must be one of {sorted(samplers.SAMPLERS)}, got {kind!r}")
+    own = samplers.SAMPLERS[kind].name
+    if card.get("sampler", own) != own:
+        raise RuntimeError(f"model card {name!r}: a {kind} model is sampled with {own}, not {card['sampler']!r}")
+    if card.get("time_shift", 1.0) != 1.0:
+        raise RuntimeError(f"model card {name!r}: time_shift {card['time_shift']!r} is not supported "
+                           "(the Euler time shift was removed; only uniform times are sampled)")
 
 
 def load_planner(pt_path: Path, card: dict | None = None, guidance: bool = True):
-    """(callable model, card) for sampling: the exported net with its card's
-    time shift and sampler, wrapped in :class:`Guided` when its card names a guide (and
-    ``guidance`` is on)."""
+    """(callable model, card) for sampling: the exported net (its card checked by
+    :func:`check_sampling`), wrapped in :class:`Guided` when its card names a
+    guide (and ``guidance`` is on)."""
     pt_path = Path(pt_path)
     if card is None:
         card = json.loads(pt_path.with_suffix(".json").read_text())
-    module = with_sampling(exported.load(pt_path), card)
+    check_sampling(card)
+    module = exported.load(pt_path)
     guide = load_guide(pt_path, card) if guidance else None
     if guide is None:
         return module, card

@@ -8,7 +8,7 @@ samples candidate i of K on symmetry ``i mod 8`` of the maze, each from its own
 noise, and maps every candidate back before it is scored.  Candidate 0 is the
 maze as given, so a single sample is unchanged.
 
-Measured (session 34, ``flow-48``, 10 steps, validation seeds 13 and 14, 2,000
+Measured (2026-12-18, commit 82311b4, ``flow-48``, 10 steps, validation seeds 13 and 14, 2,000
 mazes; best-of-8 on the 74 mazes whose single sample failed, the same 8 noises
 for both): 10 mazes had no valid candidate of 8 in one orientation, 4 with one
 candidate per symmetry.

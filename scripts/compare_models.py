@@ -10,7 +10,7 @@ choosing without looking at the eval split), seed 2 a second validation split
 (the committed nets have won gates on seed 1, so score candidates on seed 2 too:
 ``--seeds 1 2``). Keep the new file only if it wins;
 otherwise ``git checkout model_store/NAME.pt model_store/NAME.json``.
-Both are the plain nets: a card's guide or Euler time shift is not applied
+Both are the plain nets: a card's guide is not applied
 (``scripts/failure_buckets.py`` samples each model as its card says).
 """
 from __future__ import annotations

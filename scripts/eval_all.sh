@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Rebuild every table in docs/results/ from the committed models, in two
 # 1-thread lanes (two 1-thread processes beat one 2-thread one on this CPU),
-# then the learning curves.  ~12 minutes on 2 cores before flow-48 was guided (session 27;
-# its rows now cost up to twice as much); the two 50-step diff-48 runs (session 28) take
+# then the learning curves.  ~12 minutes on 2 cores before flow-48 was guided (2026-12-17;
+# its rows now cost up to twice as much); the two 50-step guided diff-48 runs take
 # ~35 minutes each on one thread.  Usage: bash scripts/eval_all.sh [LOG]
 set -eu
 log=${1:-/dev/stdout}

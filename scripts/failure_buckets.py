@@ -8,9 +8,9 @@ be set side by side. Every model runs on the same mazes and the same noise
 (``training.predict``, scored by ``genplanner.metrics``). Seeds 1 and 2 are
 validation splits used for choosing models (every committed net has won gates on
 seed 1, so its seed-1 score is biased upward; seed 2 is the fresh check, used
-since session 24; seeds 3 and 4 were first used in session 32, to settle flow-32; at 32, seeds 5 and 6
-(session 32) and 8 and 9 (session 33) confirmed or refused candidates, and 7 fed a smoke test; at 48, seeds 3 and 4
-refused a time shift in session 33); seed 0 is the eval split the tables report. For each length bucket it prints mazes, invalid plans and the failure
+since 2026-12-17; seeds 3 and 4 were first used on 2026-12-18, to settle flow-32; at 32, seeds 5 and 6
+and 8 and 9 confirmed or refused candidates, and 7 fed a smoke test; at 48, seeds 3 and 4
+refused a time shift; later gates take fresh seeds, listed in docs/experiments/); seed 0 is the eval split the tables report. For each length bucket it prints mazes, invalid plans and the failure
 rate; for the invalid plans, how many cells of the A* route the plan misses.
 
 ``--split corridors`` (or ``density-0.1``, ``density-0.2``, ``density-0.4``) plans
@@ -39,9 +39,8 @@ if str(ROOT) not in sys.path:  # runs from a checkout without `pip install -e .`
     sys.path.insert(0, str(ROOT))
 
 from genplanner import exported  # noqa: E402
-from genplanner.guidance import guide_entry, guide_min_steps, guided, with_sampling  # noqa: E402
+from genplanner.guidance import check_sampling, guide_entry, guide_min_steps, guided  # noqa: E402
 from genplanner.metrics import summarize  # noqa: E402
-from genplanner.samplers import FLOW_SAMPLERS, calls_per_run, sampler_for  # noqa: E402
 from training.data import generate_split, table1_config  # noqa: E402
 from training.ensemble import member_calls  # noqa: E402
 from training.generalisation import SPLITS, generalisation_split  # noqa: E402
@@ -105,7 +104,8 @@ def load(spec: str, tmp: Path, guidance: bool = True):
     read from the same revision, unless ``guidance`` is off."""
     pt = _read(spec, tmp, ".pt")
     card = json.loads(_read(spec, tmp, ".json").read_text())
-    module = with_sampling(exported.load(pt), card)
+    check_sampling(card)
+    module = exported.load(pt)
     entry = guide_entry(card) if guidance else None
     if entry is None:
         return module, {k: v for k, v in card.items() if k != "guidance"}
@@ -134,8 +134,6 @@ def main() -> None:
                     help="bucket edges in A* moves (default 30 45 60)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-guidance", action="store_true", help="plain nets, even where a card names a guide")
-    ap.add_argument("--sampler", choices=["card", *FLOW_SAMPLERS], default="card",
-                    help="flow models: the card's sampler (default) or this one (genplanner.samplers)")
     args = ap.parse_args()
     edges = tuple(sorted(args.edges))
     torch.set_num_threads(args.threads)
@@ -177,8 +175,6 @@ def report_seed(modules, size: int, seed: int, args, edges) -> list[list]:
     results = []
     for spec, (module, card) in modules:
         kind = card["kind"]
-        if kind == "flow" and args.sampler != "card":
-            module.flow_sampler = args.sampler
         out = predict(kind, module, arrays, n=n, steps=args.steps, seed=0)
         res = score(arrays, out)
         results.append(res)
@@ -190,10 +186,8 @@ def report_seed(modules, size: int, seed: int, args, edges) -> list[list]:
             entry = card["guidance"]
             label = (f" (guided, w = {entry['weight']:g})" if args.steps >= guide_min_steps(entry)
                       else f" (not guided: its guide starts at {guide_min_steps(entry)} steps)")
-        if kind == "flow":
-            members = member_calls(card)
-            each = f" of {members} member calls each" if members > 1 else ""
-            label += f" [{sampler_for(kind, module).name}, {calls_per_run(kind, module, args.steps)} planner calls{each}]"
+        if member_calls(card) > 1:
+            label += f" [{member_calls(card)} member calls per planner call]"
         print(f"{spec}{label}: {_row(summarize(res))}, {int((~valid).sum())} invalid")
         print("  invalid by length: " + ", ".join(
             f"{lab} {bad}/{cnt} ({100 * bad / cnt:.1f} %)" if cnt else f"{lab} 0/0" for lab, cnt, bad in rows))

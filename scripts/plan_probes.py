@@ -1,10 +1,8 @@
 """Probes of a planner's raw output on validation mazes: an output shift, a
-symmetry-averaged velocity, a noise temperature, and why valid plans are not
-single-path.
+symmetry-averaged velocity, and why valid plans are not single-path.
 
     python scripts/plan_probes.py MODEL [--seed 301] [--limit 500] [--steps 1]
-        [--shifts -0.4 0 0.4] [--symmetries 1 8] [--temperatures 0.85 1]
-        [--causes]
+        [--shifts -0.4 0 0.4] [--symmetries 1 8] [--causes]
 
 MODEL is an exported file or ``REV:PATH`` (``scripts/failure_buckets.py``).
 Every probe runs on the same mazes and the same noise, scored by
@@ -16,8 +14,6 @@ Every probe runs on the same mazes and the same noise, scored by
 - ``--symmetries K ...``: one trajectory per maze whose every call is the mean
   of the net over a group of K dihedral transforms of (x_t, maze), mapped back
   (``GROUPS``; K network calls per call; K = 1 is the net itself).
-- ``--temperatures T ...``: the metrics when the starting noise is T·ε, the
-  same ε for every T (``training.predict.predict``; T = 1 is the protocol's).
 - ``--causes``: for each valid plan that is not single-path, which rule it
   breaks (a branch cell, a spur: an end other than start and goal, an island:
   a second component, a wall cell) and how many cells it has beyond its route.
@@ -60,9 +56,8 @@ class SymmetryAverage(torch.nn.Module):
         if isinstance(k, bool) or k not in GROUPS:
             raise ValueError(f"k must be one of {sorted(GROUPS)}, got {k!r}")
         self.net, self.k, self.group = net, k, GROUPS[k]
-        for name in ("self_cond", "time_shift", "flow_sampler"):  # how the net is sampled
-            if hasattr(net, name):
-                setattr(self, name, getattr(net, name))
+        if hasattr(net, "self_cond"):  # how the net is sampled
+            self.self_cond = net.self_cond
 
     def for_steps(self, steps: int):
         inner = self.net.for_steps(steps) if hasattr(self.net, "for_steps") else self.net
@@ -128,7 +123,6 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1)
     ap.add_argument("--shifts", type=float, nargs="*", default=[])
     ap.add_argument("--symmetries", type=int, nargs="*", default=[])
-    ap.add_argument("--temperatures", type=float, nargs="*", default=[])
     ap.add_argument("--causes", action="store_true")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
@@ -139,8 +133,6 @@ def main() -> None:
         raise SystemExit("--symmetries averages a flow's velocity; this model is " + card["kind"])
     if set(args.symmetries) - set(GROUPS):
         raise SystemExit(f"--symmetries: each K must be one of {sorted(GROUPS)}")
-    if any(not np.isfinite(tau) or tau <= 0 for tau in args.temperatures):
-        raise SystemExit("--temperatures: each T must be a finite number > 0")
     arrays = generate_split(table1_config(int(card["grid_size"]), seed=args.seed), "eval", workers=1)
     n = min(args.limit, len(arrays["walls"]))
     print(f"{args.model}: {n} mazes, seed {args.seed}, {args.steps} steps")
@@ -151,10 +143,6 @@ def main() -> None:
         net = module if k == 1 else SymmetryAverage(module, k)
         sym = out if k == 1 else predict("flow", net, arrays, n=n, steps=args.steps, seed=0, batch_size=50)
         print(_line(f"symmetries {k}", summarize(score(arrays, sym))))
-    for tau in args.temperatures:
-        hot = out if tau == 1 else predict(card["kind"], module, arrays, n=n, steps=args.steps, seed=0,
-                                           temperature=tau)
-        print(_line(f"temperature {tau:g}", summarize(score(arrays, hot))))
     if args.causes:
         res = score(arrays, out)
         combos, extra = not_single_path(arrays, out, res)

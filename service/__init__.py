@@ -2,8 +2,9 @@
 
 Modules: settings (environment), registry (models + cards), batcher (step-level
 batching, no HTTP), planner (pad, sample, verify, select; no HTTP), inputs and
-schemas (the request), routes, metrics (Prometheus), middleware (request id,
-access log), app (lifespan and assembly).
+schemas (the request), routes, mazes (random mazes of genplanner.families),
+page (the browser page in static/), metrics (Prometheus), middleware (request
+id, access log), app (lifespan and assembly).
 """
 from .app import create_app
 from .settings import Settings

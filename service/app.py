@@ -7,7 +7,7 @@ batcher's worker thread, then report ready.  Shut-down: stop taking requests
 Only the batcher's worker runs torch on ``threads`` threads.  The event loop
 and the threads of ``asyncio.to_thread`` (model loading, candidate scoring)
 run torch on one: a second OpenMP team anywhere in the process, even an idle
-one, made every model call of the worker slower (measured, session 34: a
+one, made every model call of the worker slower (measured 2026-12-18, commit e0397dd: a
 10-step ``flow-48`` request took ~700 ms in the batcher after a 2-thread team
 had converted float16 weights at load, ~210 ms without one).
 """
@@ -21,7 +21,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
-from . import errors
+from . import errors, mazes, page
 from .batcher import Batcher
 from .metrics import ServiceMetrics
 from .middleware import RequestContext
@@ -42,16 +42,17 @@ async def lifespan(app: FastAPI):
     one_torch_thread()  # the event loop's thread; the batcher's worker sets its own `threads`
     asyncio.get_running_loop().set_default_executor(
         ThreadPoolExecutor(thread_name_prefix="genplanner-io", initializer=one_torch_thread))
-    registry = await asyncio.to_thread(Registry.load, s.model_store)
+    registry = await asyncio.to_thread(Registry.load, s.model_store, s.runtime, s.threads, s.runtime_cache)
     batcher = Batcher(s.max_batch_rows, s.max_wait_ms, s.max_queue_rows, s.threads,
                       on_step=metrics.on_step, on_drop=metrics.on_drop)
     # warm up on the batcher's own thread: it is then the only thread with an OpenMP team
     await asyncio.wrap_future(batcher.start(lambda: [warm_up(m) for m in registry.models.values()]))
     metrics.watch_batcher(batcher)
     app.state.registry, app.state.batcher = registry, batcher
-    app.state.planner = Planner(registry, batcher, s.max_steps, s.max_samples)
+    app.state.planner = Planner(registry, batcher, s.max_steps, s.max_samples, s.canvas)
     app.state.ready = bool(registry.models)
     metrics.models_loaded.set(len(registry.models))
+    metrics.watch_runtimes(registry.models.values())
     metrics.ready.set(int(app.state.ready))
     if not registry.models:
         log.warning("no models in %s: /readyz stays 503", s.model_store)
@@ -75,6 +76,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.ready = app.state.draining = False
     errors.install(app)
     app.include_router(router)
+    app.include_router(mazes.router)
+    page.install(app)
     app.add_middleware(RequestContext, metrics=app.state.metrics)
 
     def openapi():  # /plan reads its own body (3 content types): describe it here

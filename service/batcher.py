@@ -46,7 +46,6 @@ import numpy as np
 import torch
 
 from genplanner import selfcond
-from genplanner.samplers import schedule_for
 
 from .threads import pin_torch_threads
 
@@ -96,6 +95,11 @@ class Job:
     def steps(self) -> int:
         return len(self.sched) - 1
 
+    @property
+    def key(self) -> tuple:
+        """Rows batch together when they share the model and the grid shape."""
+        return (self.model.name, *self.cond.shape[-2:])
+
     def cancel(self) -> None:
         """Drop this job's rows at the next step (the client went away)."""
         self.future.cancel()
@@ -132,8 +136,8 @@ class Batcher:
         self.on_step, self.on_drop = on_step, on_drop
         self._cv = threading.Condition()
         self._pending: deque[Row] = deque()
-        self._active: dict[str, list[Row]] = {}  # touched by the worker thread only
-        self._models: dict[str, object] = {}
+        self._active: dict[tuple, list[Row]] = {}  # by Job.key; touched by the worker thread only
+        self._models: dict[tuple, object] = {}
         self._closing = self._stop = False
         self._turn = 0
         self._thread: threading.Thread | None = None
@@ -175,7 +179,7 @@ class Batcher:
         if cond.shape[0] not in (1, x.shape[0]):
             raise ValueError(f"cond must be (3, H, W), (1, 3, H, W) or one per row ({x.shape[0]}, 3, H, W), "
                              f"got {tuple(cond.shape)}")
-        job = Job(model, cond, schedule_for(model.kind, model.module, steps).tolist(), int(x.shape[0]), deadline, trajectory)
+        job = Job(model, cond, model.sampler.schedule(steps).tolist(), int(x.shape[0]), deadline, trajectory)
         job.outputs, job.trajs, job.remaining = [None] * job.rows, [[] for _ in range(job.rows)], job.rows
         with self._cv:
             if self._closing:
@@ -236,15 +240,15 @@ class Batcher:
                 return None
             self._admit()
             wake = None
-            names = [n for n, rows in self._active.items() if rows]
-            for j in range(len(names)):
-                name = names[(self._turn + j) % len(names)]
-                rows = self._active[name]
+            keys = [n for n, rows in self._active.items() if rows]
+            for j in range(len(keys)):
+                key = keys[(self._turn + j) % len(keys)]
+                rows = self._active[key]
                 go_at = min(r.job.submitted for r in rows) + self.max_wait_s
                 if (any(r.k for r in rows) or len(rows) >= self.max_batch_rows
                         or now >= go_at or self._closing):
-                    self._turn = (self._turn + j + 1) % max(1, len(names))
-                    return self._models[name], list(rows)
+                    self._turn = (self._turn + j + 1) % max(1, len(keys))
+                    return self._models[key], list(rows)
                 wake = go_at if wake is None else min(wake, go_at)
             self._cv.wait(timeout=None if wake is None else max(0.0, wake - now))
 
@@ -253,10 +257,10 @@ class Batcher:
         kept: deque[Row] = deque()
         while self._pending:
             row = self._pending.popleft()
-            rows = self._active.setdefault(row.job.model.name, [])
+            rows = self._active.setdefault(row.job.key, [])
             if len(rows) < self.max_batch_rows:
                 rows.append(row)
-                self._models[row.job.model.name] = row.job.model
+                self._models[row.job.key] = row.job.model
             else:
                 kept.append(row)
         self._pending = kept
@@ -278,8 +282,8 @@ class Batcher:
             return False
 
         self._pending = deque(r for r in self._pending if alive(r))
-        for name in self._active:
-            self._active[name] = [r for r in self._active[name] if alive(r)]
+        for key in self._active:
+            self._active[key] = [r for r in self._active[key] if alive(r)]
 
     def _drop_all(self) -> None:
         for row in list(self._pending) + [r for rows in self._active.values() for r in rows]:
@@ -316,7 +320,8 @@ class Batcher:
                     r.job.dropped = "error"
                     _resolve(r.job, exc=exc)
                 failed = set(rows)
-                self._active[model.name] = [r for r in self._active[model.name] if r not in failed]
+                key = rows[0].job.key
+                self._active[key] = [r for r in self._active[key] if r not in failed]
                 self._cv.notify_all()
             return
         if self.on_step:  # before any future resolves, so a finished request's steps are all counted
@@ -336,7 +341,8 @@ class Batcher:
                     done.add(r)
                     self._finish_row(r)
             if done:
-                self._active[model.name] = [r for r in self._active[model.name] if r not in done]
+                key = rows[0].job.key
+                self._active[key] = [r for r in self._active[key] if r not in done]
             self._cv.notify_all()
 
     def _finish_row(self, r: Row) -> None:

@@ -36,18 +36,25 @@ class ServiceMetrics:
         self.queue_rows = Gauge("genplanner_queue_rows", "rows waiting to join a batch", registry=r)
         self.active_rows = Gauge("genplanner_active_rows", "rows in running batches", registry=r)
         self.models_loaded = Gauge("genplanner_models_loaded", "models in the registry", registry=r)
+        self.model_runtime = Gauge("genplanner_model_runtime", "1 for the runtime that runs a model's nets",
+                                   ["model", "runtime"], registry=r)
         self.ready = Gauge("genplanner_ready", "1 when models are loaded and warmed up", registry=r)
         self.plans = Counter("genplanner_plans", "plans returned", ["model"], registry=r)
         self.plans_valid = Counter("genplanner_plans_valid", "plans returned that are valid", ["model"], registry=r)
         self.plans_single_path = Counter("genplanner_plans_single_path", "plans returned that are one clean path",
                                          ["model"], registry=r)
-        self.samples = Counter("genplanner_samples", "candidates sampled (K per request)", ["model"], registry=r)
+        self.samples = Counter("genplanner_samples", "candidates sampled (K per request, fewer with early_stop)",
+                               ["model"], registry=r)
         self.samples_valid = Counter("genplanner_samples_valid", "candidates that were valid", ["model"],
                                      registry=r)
 
     def watch_batcher(self, batcher) -> None:
         self.queue_rows.set_function(lambda: batcher.queued_rows)
         self.active_rows.set_function(lambda: batcher.active_rows)
+
+    def watch_runtimes(self, models) -> None:
+        for m in models:
+            self.model_runtime.labels(m.name, m.runtime).set(1)
 
     # callbacks of the batcher (called from its worker thread)
     def on_step(self, model: str, rows: int, seconds: float) -> None:
@@ -68,7 +75,7 @@ class ServiceMetrics:
         self.plans.labels(name).inc()
         self.plans_valid.labels(name).inc(int(plan.metrics.validity))
         self.plans_single_path.labels(name).inc(int(plan.metrics.single_path))
-        self.samples.labels(name).inc(plan.job.samples)
+        self.samples.labels(name).inc(plan.drawn)
         self.samples_valid.labels(name).inc(plan.valid_samples)
 
     def render(self) -> bytes:

@@ -2,7 +2,10 @@
 
 A card (written by ``training/export.py``) says the kind (flow / diff / cnn),
 the grid size and the sampler's step bounds.  Requests name a kind; the
-registry picks the smallest model of that kind whose grid fits the maze.
+registry picks the smallest model of that kind whose grid fits the maze (of
+two at that grid, the one trained on the maze families, ``config.data.family``).
+A card with ``"default": false`` is served by name only (a model whose
+measured results did not earn it the default).
 Models trained with a reduced condition (``conditioning != "all"``, the
 ablations) and one-step students (``one_step`` in the card, trained at t = 1
 only: ``training.onestep``) are loaded and may be asked for by name, but are
@@ -12,6 +15,10 @@ A card that names an autoguidance guide (``model_store/guides/``, see
 network calls, so batching and sampling need nothing else.  The same net
 without its guide is served as ``<name>-unguided`` (half the compute per
 step; asked for by name, never the default).
+Each planner runs on the service's runtime (``GENPLANNER_RUNTIME``,
+:mod:`genplanner.runtimes`), converted and checked against its TorchScript
+file at load; a planner that does not convert is served by TorchScript, and
+its card says so (``runtime``, ``runtime_note``).
 """
 from __future__ import annotations
 
@@ -23,9 +30,9 @@ from pathlib import Path
 
 import torch
 
-from genplanner import selfcond
+from genplanner import runtimes, selfcond
 from genplanner.guidance import Guided, load_planner
-from genplanner.samplers import SAMPLERS, initial_noise, sampler_for, schedule_for
+from genplanner.samplers import SAMPLERS, initial_noise
 
 from .errors import ServiceError
 
@@ -40,15 +47,45 @@ class LoadedModel:
     grid_size: int
     card: dict
     module: torch.nn.Module = field(repr=False)
+    runtime: str = "torchscript"  # what runs the module's nets (genplanner.runtimes)
+    runtime_note: str | None = None  # why it is not the runtime the service asked for
 
     @property
     def sampler(self):
-        return sampler_for(self.kind, self.module)  # a flow card may name heun
+        return SAMPLERS[self.kind]
 
     @property
     def is_default(self) -> bool:
         return (self.card.get("conditioning", "all") == "all" and "unguided_of" not in self.card
-                and not self.card.get("one_step"))
+                and not self.card.get("one_step") and self.card.get("default", True) is not False)
+
+    @property
+    def general(self) -> bool:
+        """Trained on the maze families (``training.family_data``), not only on
+        Table 1's random fields: of two default models at one grid, the one chosen."""
+        data = (self.card.get("config") or {}).get("data") or {}
+        return bool(data.get("family"))
+
+    @property
+    def multiple(self) -> int:
+        """Grid sides the net accepts are multiples of this (its down-sampling
+        factor); the model's own grid size when the card does not say."""
+        mults = ((self.card.get("config") or {}).get("model") or {}).get("channel_mults")
+        if not mults or self.card.get("ensemble"):
+            return self.grid_size
+        return 2 ** (len(mults) - 1)
+
+    def canvas(self, height: int, width: int, mode: str) -> int:
+        """Side of the square grid an H x W maze runs on: the model's grid
+        ('model'), or the maze's longer side rounded up to :attr:`multiple` ('fit');
+        'auto' is what the model's card names (``canvas``, set where a measured
+        comparison chose it), else 'model'."""
+        if mode == "auto":
+            mode = self.card.get("canvas") if self.card.get("canvas") in ("model", "fit") else "model"
+        if mode == "model":
+            return self.grid_size
+        f = self.multiple
+        return min(self.grid_size, -(-max(height, width) // f) * f)
 
     @property
     def max_steps(self) -> int:
@@ -64,11 +101,34 @@ class LoadedModel:
                 dict(m, training={k: v for k, v in m["training"].items() if k != "history"})
                 if isinstance(m, dict) and isinstance(m.get("training"), dict) else m
                 for m in card["ensemble"].get("members") or []])
-        return dict(card, default=self.is_default)
+        extra = {"runtime_note": self.runtime_note} if self.runtime_note else {}
+        return dict(card, default=self.is_default, trained_on=trained_on(self.card), runtime=self.runtime, **extra)
 
 
-def load_model(pt_path: Path) -> LoadedModel:
-    """Load one TorchScript file and its card; checks the card and the sha256."""
+def trained_on(card: dict) -> str:
+    """What data a model learned from, in words, from its card's ``config.data``
+    (an ensemble's from its first member's)."""
+    data = (card.get("config") or {}).get("data")
+    members = (card.get("ensemble") or {}).get("members") if isinstance(card.get("ensemble"), dict) else None
+    if data is None and members and isinstance(members[0], dict):
+        data = (members[0].get("config") or {}).get("data")
+    if not isinstance(data, dict):
+        return "unknown (the card records no dataset)"
+    size, n, seed = data.get("size"), data.get("n_train"), data.get("seed")
+    family = data.get("family") or ""
+    if family:
+        what = "the maze families' mixture" if family == "mix" else f"{family} mazes"
+        return (f"{what} (genplanner.families, training.family_data): {n:,} train mazes of sides up to {size}, "
+                f"padded to {size}x{size}, seed {seed}")
+    lo, hi = data.get("density", (0.3, 0.3))
+    dens = f"{lo:g}" if lo == hi else f"{lo:g}-{hi:g}"
+    return f"random fields of density {dens} (the paper's Table 1): {n:,} train mazes of {size}x{size}, seed {seed}"
+
+
+def load_model(pt_path: Path, runtime: str = "torchscript", threads: int = 1,
+               cache_dir: Path | None = None) -> LoadedModel:
+    """Load one TorchScript file and its card (checks the card and the sha256),
+    on ``runtime`` with ``threads`` threads (converted nets cached in ``cache_dir``)."""
     card_path = pt_path.with_suffix(".json")
     card = json.loads(card_path.read_text())
     missing = [f for f in CARD_FIELDS if f not in card]
@@ -79,7 +139,13 @@ def load_model(pt_path: Path) -> LoadedModel:
     if "sha256" in card and hashlib.sha256(pt_path.read_bytes()).hexdigest() != card["sha256"]:
         raise RuntimeError(f"{pt_path} does not match the sha256 in its card")
     module, card = load_planner(pt_path, card)  # checks the guide's sha256 too
-    return LoadedModel(str(card["name"]), card["kind"], int(card["grid_size"]), card, module)
+    guide = card.get("guidance")
+    done = runtimes.convert(module, runtime, int(card["grid_size"]), threads, pt_path,
+                            pt_path.parent / guide["guide"] if guide else None, cache_dir, card)
+    if done.fallback:
+        log.warning("model %s is served by %s: %s", card["name"], done.runtime, done.fallback)
+    return LoadedModel(str(card["name"]), card["kind"], int(card["grid_size"]), card, done.module,
+                       done.runtime, done.fallback)
 
 
 def unguided(model: LoadedModel) -> LoadedModel | None:
@@ -87,16 +153,15 @@ def unguided(model: LoadedModel) -> LoadedModel | None:
     if not isinstance(model.module, Guided):
         return None
     card = {k: v for k, v in model.card.items() if k != "guidance"}
-    if card.get("time_shift_eval", {}).get("guided"):  # measured with the guide: not this net's score
-        card.pop("time_shift_eval")
     card.update(name=f"{model.name}-unguided", unguided_of=model.name)
-    return LoadedModel(card["name"], model.kind, model.grid_size, card, model.module.good)
+    return LoadedModel(card["name"], model.kind, model.grid_size, card, model.module.good,
+                       model.runtime, model.runtime_note)
 
 
 def warm_up(model: LoadedModel, calls: int = 2) -> None:
     """Run the sampler's step on one row (TorchScript optimises on first calls)."""
     n = model.grid_size
-    sched = schedule_for(model.kind, model.module, model.sampler.default_steps)
+    sched = model.sampler.schedule(model.sampler.default_steps)
     with torch.inference_mode():
         x = initial_noise(1, n, n, torch.Generator().manual_seed(0))
         cond = selfcond.input_for(model.module, torch.zeros(1, 3, n, n))
@@ -111,14 +176,19 @@ class Registry:
         self.models = {m.name: m for m in sorted(models, key=lambda m: (m.kind, m.grid_size, m.name))}
 
     @classmethod
-    def load(cls, store: Path) -> "Registry":
+    def load(cls, store: Path, runtime: str = "torchscript", threads: int = 1,
+             cache_dir: Path | None = None) -> "Registry":
         models = []
+        cache_dir = Path(store) / runtimes.CACHE_DIR if cache_dir is None else cache_dir
+        cpu = runtimes.cpu_features()  # no AMX: bf16 would be emulated, so every runtime runs fp32
+        log.info("runtime %s, %d threads; CPU AVX2 %s, AVX-512 %s, AMX %s", runtime, threads,
+                 *("yes" if cpu[k] else "no" for k in ("avx2", "avx512", "amx_bf16")))
         for pt in sorted(Path(store).glob("*.pt")):
             if not pt.with_suffix(".json").exists():
                 log.warning("skipping %s: no model card beside it", pt)
                 continue
-            models.append(load_model(pt))
-            log.info("loaded model %s", models[-1].name)
+            models.append(load_model(pt, runtime, threads, cache_dir))
+            log.info("loaded model %s (%s)", models[-1].name, models[-1].runtime)
             plain = unguided(models[-1])
             if plain is not None:
                 models.append(plain)
@@ -126,8 +196,9 @@ class Registry:
         return cls(models)
 
     def choose(self, model: str, height: int, width: int) -> LoadedModel:
-        """The model named ``model``, or the smallest default model of kind ``model``
-        whose grid holds a ``height`` x ``width`` maze."""
+        """The model named ``model``, or the smallest default model of kind
+        ``model`` whose grid holds a ``height`` x ``width`` maze (of two at that
+        grid, the one trained on the maze families)."""
         need = max(height, width)
         if model in self.models:
             m = self.models[model]
@@ -144,4 +215,5 @@ class Registry:
             sizes = sorted(m.grid_size for m in candidates)
             raise ServiceError(422, "maze_too_large", f"maze is {height}x{width}; {model} models support "
                                f"grids up to {sizes[-1]}x{sizes[-1]} (sizes {sizes})", "maze")
-        return min(fitting, key=lambda m: m.grid_size)
+        # the smallest grid; at equal grids a planner of every maze (trained on the families) first
+        return min(fitting, key=lambda m: (m.grid_size, not m.general))

@@ -15,7 +15,7 @@ from .errors import ServiceError, unavailable
 from .inputs import PlanInput, parse_plan_input
 from .metrics import ServiceMetrics
 from .planner import Plan, Planner
-from .schemas import PlanResponse, Schemas
+from .schemas import CandidateScore, PlanResponse, Schemas
 from .settings import Settings
 
 router = APIRouter()
@@ -58,7 +58,8 @@ async def plan(request: Request, planner: PlannerDep, settings: SettingsDep, met
     schemas: Schemas = request.app.state.schemas
     inp = await parse_plan_input(request, schemas, settings)
     o = inp.options
-    job = planner.prepare(inp.maze, o.model, o.steps, o.samples, o.seed, o.return_trajectory)
+    job = planner.prepare(inp.maze, o.model, o.steps, o.samples, o.seed, o.return_trajectory,
+                          o.return_candidates, o.early_stop)
     request.state.model = job.model.name
     timeout_ms = min(o.timeout_ms or settings.request_timeout_ms, settings.request_timeout_ms)
     client_gone = asyncio.ensure_future(_wait_disconnect(request))
@@ -99,24 +100,37 @@ def _wants_png(accept: str | None) -> bool:
     return png > json_
 
 
+def _mask(inp: PlanInput, mask) -> list[str] | list[list[int]]:
+    """A path mask in the input's form."""
+    return codec.format_grid(inp.maze, mask) if inp.form == "grid" else codec.mask_matrix(inp.maze, mask)
+
+
 def _body(p: Plan, inp: PlanInput, total_ms: float) -> PlanResponse:
     m, job = p.metrics, p.job
-    mask = codec.format_grid(inp.maze, p.mask) if inp.form == "grid" else codec.mask_matrix(inp.maze, p.mask)
+    candidates = None if p.candidates is None else [
+        CandidateScore(path_mask=_mask(inp, c.mask), validity=c.metrics.validity,
+                       single_path=c.metrics.single_path, branch_rate=c.metrics.branch_rate,
+                       length_ratio=c.metrics.length_ratio, path_length=c.metrics.path_length)
+        for c in p.candidates]
     return PlanResponse(
         model=job.model.name, grid_size=job.model.grid_size, sampler=job.model.sampler.name,
-        steps=job.steps, samples=job.samples, valid_samples=p.valid_samples, seed=job.seed,
-        path_mask=mask, path=None if m.route is None else [list(c) for c in m.route],
+        steps=job.steps, samples=job.samples, valid_samples=p.valid_samples, drawn=p.drawn, seed=job.seed,
+        path_mask=_mask(inp, p.mask), path=None if m.route is None else [list(c) for c in m.route],
+        reachable=m.shortest_length is not None,
         validity=m.validity, single_path=m.single_path, branch_rate=m.branch_rate,
         length_ratio=m.length_ratio, path_length=m.path_length, shortest_length=m.shortest_length,
-        timing_ms={"queue": round(1000 * p.queue_s, 3), "compute": round(1000 * p.compute_s, 3),
+        canvas=job.canvas, timing_ms={"queue": round(1000 * p.queue_s, 3), "compute": round(1000 * p.compute_s, 3),
                    "total": round(total_ms, 3)},
-        trajectory=None if p.trajectory is None else p.trajectory.round(3).tolist())
+        trajectory=None if p.trajectory is None else p.trajectory.round(3).tolist(),
+        chosen=p.chosen, candidates=candidates)
 
 
 def _metric_headers(p: Plan, total_ms: float) -> dict[str, str]:
     m, job = p.metrics, p.job
     values = {"Model": job.model.name, "Grid-Size": job.model.grid_size, "Sampler": job.model.sampler.name,
-              "Steps": job.steps, "Samples": job.samples, "Valid-Samples": p.valid_samples, "Seed": job.seed,
+              "Steps": job.steps, "Samples": job.samples, "Valid-Samples": p.valid_samples, "Drawn": p.drawn,
+              "Seed": job.seed,
+              "Reachable": m.shortest_length is not None, "Canvas": job.canvas,
               "Validity": m.validity, "Single-Path": m.single_path, "Branch-Rate": m.branch_rate,
               "Length-Ratio": m.length_ratio, "Path-Length": m.path_length,
               "Shortest-Length": m.shortest_length,
@@ -136,7 +150,8 @@ async def live():
 async def ready(request: Request):
     state = request.app.state
     if getattr(state, "ready", False) and not getattr(state, "draining", False):
-        return {"status": "ready", "models": list(state.registry.models)}
+        return {"status": "ready", "models": list(state.registry.models),
+                "runtimes": {m.name: m.runtime for m in state.registry.models.values()}}
     reason = "shutting down" if getattr(state, "draining", False) else "models not loaded"
     raise ServiceError(503, "not_ready", reason, headers={"Retry-After": "1"})
 

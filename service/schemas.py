@@ -45,6 +45,22 @@ class Timing(BaseModel):
     total: float = Field(description="ms in the service, parsing and scoring included")
 
 
+PathMask = Annotated[list[str] | list[list[int]], Field(
+    description="predicted path cells P on free cells, in the input's form: grid rows with '*', "
+                "or a 0/1 matrix for walls input")]
+
+
+class CandidateScore(BaseModel):
+    """One best-of-K candidate: its path cells and metrics."""
+
+    path_mask: PathMask
+    validity: bool
+    single_path: bool
+    branch_rate: float
+    length_ratio: float | None
+    path_length: int | None
+
+
 class PlanResponse(BaseModel):
     model: str
     grid_size: int
@@ -52,20 +68,26 @@ class PlanResponse(BaseModel):
     steps: int
     samples: int
     valid_samples: int = Field(description="how many of the K candidates were valid")
+    drawn: int = Field(description="candidates sampled: samples, or fewer with early_stop")
     seed: int = Field(description="the seed used (drawn at random when not given)")
-    path_mask: list[str] | list[list[int]] = Field(
-        description="predicted path cells P on free cells, in the input's form: grid rows with '*', "
-                    "or a 0/1 matrix for walls input")
+    path_mask: PathMask
     path: list[list[int]] | None = Field(description="executable start->goal route inside P; null if invalid")
+    reachable: bool = Field(description="whether any route joins start and goal (A* on the maze); "
+                                        "false means no plan can be valid")
     validity: bool
     single_path: bool
     branch_rate: float
     length_ratio: float | None
     path_length: int | None
     shortest_length: int | None
+    canvas: int = Field(description="side of the square grid the net ran on (the maze padded with walls)")
     timing_ms: Timing
     trajectory: list[list[list[float]]] | None = Field(
         None, description="x̂_0 estimate per step (steps x H x W), when return_trajectory is true")
+    chosen: int = Field(0, description="index of the chosen candidate (0..samples-1)")
+    candidates: list[CandidateScore] | None = Field(
+        None, description="every candidate in sampling order, when return_candidates is true; "
+                          "the answer's path_mask and metrics are those of candidates[chosen]")
 
 
 @dataclass(frozen=True)
@@ -87,7 +109,13 @@ def build_schemas(s: Settings) -> Schemas:
                                          "i mod 8 of the maze (turned or mirrored, then mapped back); a one-shot "
                                          "CNN is deterministic, so its candidates 8 and up repeat 0-7")
         seed: int | None = Field(None, ge=0, le=2**63 - 1, description="same seed, same answer")
+        early_stop: bool = Field(False, description="draw the K candidates in waves of 1, 1, 2, 4, ... and "
+                                 "stop after the first wave with a valid single-path candidate (the answer is "
+                                 "then the best drawn; `drawn` says how many). The verified preset at 48x48: "
+                                 "model=flow-48-1step&samples=16&early_stop=true")
         return_trajectory: bool = Field(False, description="include x̂_0 per step (JSON answers only)")
+        return_candidates: bool = Field(False, description="include every candidate's path_mask and "
+                                                           "metrics (JSON answers only)")
         timeout_ms: int | None = Field(None, ge=1, le=s.request_timeout_ms,
                                        description="deadline for this request; 504 when it passes")
 

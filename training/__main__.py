@@ -1,10 +1,9 @@
-"""``python -m training {data,train,reflow,distill,eval,export,soup,ensemble,guide,shift,curves} ...`` — see README."""
+"""``python -m training {data,train,eval,export,soup,ensemble,guide,curves} ...`` — see README."""
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -14,14 +13,38 @@ from genplanner import exported
 from .data import TABLE1, ensure_dataset, parse_density, table1_config
 from .objectives import DIFF_WEIGHTINGS
 from .onestep import LOSSES as ONESTEP_LOSSES
+from .onpolicy import LOSSES as ONPOLICY_LOSSES
 
 
-def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data-dir", type=Path, default=Path("data"), help="where datasets are cached (default: data/)")
-    p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
-    p.add_argument("--density", type=parse_density, default=(0.3, 0.3),
-                   help="wall probability p, or a range lo:hi sampled per maze (default 0.3)")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
+def _fmt(prog: str) -> argparse.HelpFormatter:
+    """Help with each option on one line where it fits (a verb's help fits a screen)."""
+    return argparse.HelpFormatter(prog, max_help_position=30)
+
+
+def _common(p: argparse.ArgumentParser, dataset: bool = True) -> None:
+    p.add_argument("--data-dir", type=Path, default=Path("data"), metavar="DIR", help="dataset cache (default data/)")
+    if dataset:  # the verbs that name a dataset themselves (the others read it from a checkpoint or card)
+        p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+        p.add_argument("--density", type=parse_density, default=(0.3, 0.3), metavar="P",
+                       help="wall probability, or lo:hi (default 0.3)")
+    p.add_argument("--threads", type=int, default=None, metavar="N", help="torch threads (default: all cores)")
+
+
+def _family_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--family", default="", metavar="NAME",
+                   help="maze families: mix, or one (training.family_data)")
+
+
+def _data_config(args, size: int):
+    """The dataset a data/train command names: Table 1's, or the families' (--family) with Table 1's sizes."""
+    from dataclasses import replace
+
+    from .family_data import check_family_tag
+    cfg = table1_config(size, args.seed, args.density, args.n_train)
+    if not args.family:
+        return cfg
+    check_family_tag(args.family)
+    return replace(cfg, family=args.family, density=(0.0, 0.0), n_eval=500)
 
 
 def _positive_int(text: str) -> int:
@@ -34,222 +57,125 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _flow_teacher(ap: argparse.ArgumentParser, args):
-    """(teacher, dataset config, train split) for ``reflow`` and ``distill``:
-    the exported FlowPlanner ``--teacher`` names (its card beside it), sampling
-    as it is served, on its card's Euler times."""
-    from genplanner.guidance import with_sampling
-    card_path = args.teacher.with_suffix(".json")
-    if not args.teacher.exists() or not card_path.exists():
-        ap.error(f"--teacher: {args.teacher} and its card {card_path} must both exist")
-    card = json.loads(card_path.read_text())
-    if card.get("kind") != "flow":
-        ap.error(f"--teacher must be a FlowPlanner, {args.teacher} is {card.get('kind')!r}")
-    cfg = table1_config(card["grid_size"], args.seed, args.density, args.n_train)
-    try:
-        teacher = with_sampling(exported.load(args.teacher), card)
-    except RuntimeError as e:
-        ap.error(f"--teacher: {e}")
-    return teacher, cfg, ensure_dataset(cfg, args.data_dir)["train"]
-
-
-def _teacher_sha256(ap: argparse.ArgumentParser, flag: str, path: Path | None, loader) -> str:
-    """The teacher sha256 recorded in a couplings or targets file ("" without one);
-    a usage error naming ``flag`` when ``loader`` cannot read it."""
-    if path is None:
-        return ""
-    try:
-        return loader(path)[1]["teacher_sha256"]
-    except (OSError, ValueError) as e:
-        ap.error(f"{flag}: {e}")
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m training")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
-    d = sub.add_parser("data", help="generate (or check) the Table-1 datasets")
-    d.add_argument("--size", type=int, nargs="+", default=sorted(TABLE1))
+    def verb(name: str, help: str, usage: str | None = None) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, usage=usage, formatter_class=_fmt)
+
+    d = verb("data", "generate (or check) the Table-1 datasets")
+    d.add_argument("--size", type=int, nargs="+", default=sorted(TABLE1), metavar="N", help="grid sizes (default all)")
+    d.add_argument("--n-train", type=int, default=None, metavar="N", help="train mazes (default: Table 1's)")
+    _family_option(d)
     _common(d)
 
-    t = sub.add_parser("train", help="train one model")
+    t = verb("train", "train one model (docs/training.md)",
+             usage="python -m training train --model KIND --size N [options]")
     t.add_argument("--model", choices=["flow", "diff", "cnn"], required=True)
     t.add_argument("--size", type=int, choices=sorted(TABLE1), required=True)
-    t.add_argument("--steps", type=int, default=3000, help="total optimizer steps")
-    t.add_argument("--batch-size", type=int, default=32)
-    t.add_argument("--lr", type=float, default=1e-3)
-    t.add_argument("--ema-decay", type=float, default=0.999)
-    t.add_argument("--warmup", type=int, default=200)
-    t.add_argument("--cooldown", type=int, default=0,
-                   help="decay the lr linearly to 0 over the last N steps before --steps")
-    t.add_argument("--augment", action="store_true", help="random dihedral transform per batch")
-    t.add_argument("--relabel", action="store_true",
-                   help="with --augment: train on each transformed maze's own A* path (the eval split's "
-                        "tie-break), not on the transformed path")
-    t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto")
-    t.add_argument("--diff-weighting", choices=DIFF_WEIGHTINGS, default="uniform",
-                   help="diff only: uniform is the paper's ε-MSE; snr-trunc weighs step i by "
-                        "clamp(1/SNR, 1, 10) (an x0-error at high noise; training.objectives)")
-    t.add_argument("--couplings", type=Path, default=None,
-                   help="flow only: train on reflow pairs (noise, verified teacher plan) from `reflow` "
-                        "instead of independent noise (training.reflow)")
-    t.add_argument("--t1-fraction", type=float, default=0.0,
-                   help="flow only: share of rows trained at t=1, the one-step sampler's only call")
-    t.add_argument("--length-power", type=float, default=0.0,
-                   help="draw train mazes with probability proportional to (A* path length)^P, "
-                        "favouring long routes (0: uniform, the paper's; still Table 1's mazes)")
-    t.add_argument("--onpolicy-fraction", type=float, default=0.0,
-                   help="flow only: share of each batch trained on the states the net's own Euler sampler "
-                        "reaches, toward the shortest route nearest its estimate (training.onpolicy)")
-    t.add_argument("--onpolicy-steps", type=int, default=10,
-                   help="with --onpolicy-fraction: the Euler run those states come from (default 10)")
-    t.add_argument("--onpolicy-loss", choices=["velocity", "x0"], default="velocity",
-                   help="with --onpolicy-fraction: MSE to the velocity (the flow's loss) or to the plan "
-                        "x̂_0 (t² times it: late states do not outweigh the batch)")
-    t.add_argument("--onestep-fraction", type=float, default=0.0,
-                   help="flow only: share of each batch trained at t=1 (the one-step sampler's call) toward the "
-                        "shortest route its own estimate favours, not A*'s tie-break (training.onestep)")
-    t.add_argument("--onestep-loss", choices=ONESTEP_LOSSES, default="mse",
-                   help="with --onestep-fraction: MSE of x̂_0 to the ±1 route, or the squared hinge "
-                        "relu(1 - y x̂_0)², zero once a cell is past its target (training.onestep)")
-    t.add_argument("--onestep-lean", type=int, default=1, metavar="M",
-                   help="with --onestep-fraction: choose each one-step row's route from the mean x̂_0 over M "
-                        "noises (its own, its negation, then antithetic pairs; training.onestep); 1 = its own")
+    t.add_argument("--steps", type=int, default=3000, metavar="N", help="total optimizer steps (default 3000)")
+    t.add_argument("--batch-size", type=int, default=32, metavar="N", help="per process (default 32)")
+    t.add_argument("--lr", type=float, default=1e-3, help="peak learning rate (default 1e-3)")
+    t.add_argument("--ema-decay", type=float, default=0.999, metavar="D", help="(default 0.999)")
+    t.add_argument("--warmup", type=int, default=200, metavar="N", help="linear lr warm-up steps (default 200)")
+    t.add_argument("--cooldown", type=int, default=0, metavar="N", help="linear lr decay to 0 over the last N steps")
+    t.add_argument("--augment", action="store_true", help="a random dihedral transform per batch")
+    t.add_argument("--relabel", action="store_true", help="with --augment: targets are the new mazes' A* paths")
+    t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto", metavar="P",
+                   help="auto (bf16 on CUDA/AMX), fp32 or bf16")
+    t.add_argument("--diff-weighting", choices=DIFF_WEIGHTINGS, default="uniform", metavar="W",
+                   help="diff: uniform (the paper's) or snr-trunc")
+    t.add_argument("--t1-fraction", type=float, default=0.0, metavar="F", help="flow: share of rows at t = 1")
+    t.add_argument("--length-power", type=float, default=0.0, metavar="P",
+                   help="draw mazes ∝ (A* length)^P (default 0)")
+    t.add_argument("--onpolicy-fraction", type=float, default=0.0, metavar="F",
+                   help="flow: share of rows on the sampler's states")
+    t.add_argument("--onpolicy-loss", choices=ONPOLICY_LOSSES, default="velocity", metavar="L",
+                   help="their MSE: velocity (default) or x0")
+    t.add_argument("--onestep-fraction", type=float, default=0.0, metavar="F",
+                   help="flow: share of self-consistent rows at t = 1")
+    t.add_argument("--onestep-loss", choices=ONESTEP_LOSSES, default="mse", metavar="L",
+                   help="their loss: mse (default) or hinge")
     t.add_argument("--onestep-fail-weight", type=float, default=1.0, metavar="W",
-                   help="with --onestep-fraction: a one-step row whose own plan is not single-path counts W times "
-                        "(training.onestep); 1 = every row alike")
-    t.add_argument("--onestep-cell-weight", type=float, default=1.0, metavar="V",
-                   help="with --onestep-fraction: a one-step cell whose sign (the plan) disagrees with its target "
-                        "counts V times in its row (training.onestep); 1 = every cell alike")
-    t.add_argument("--onestep-tie-noise", type=float, default=0.0, metavar="D",
-                   help="with --onestep-fraction: choose each one-step row's route from x̂_0 + D x_1, so near-ties "
-                        "(a hedged turn) go to the cell of larger noise (training.onestep); 0 = x̂_0 alone")
-    t.add_argument("--onestep-tie-right", type=float, default=0.0, metavar="D",
-                   help="with --onestep-fraction: each column further right counts as D more belief when each "
-                        "one-step row's route is chosen, so a hedged turn goes right for every noise "
-                        "(training.onestep); 0 = none")
-    t.add_argument("--onestep-targets", type=Path, default=None,
-                   help="with --onestep-fraction: fixed routes per maze from `distill` (a teacher's verified "
-                        "best-of-K) instead of the route the row's own estimate favours; trains on those mazes only")
-    t.add_argument("--n-train", type=int, default=None,
-                   help="train mazes (default: Table 1's count; more is data beyond Table 1, and the results tables say so)")
-    t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all",
-                   help="condition channels shown to the net (Table 3 ablation)")
-    t.add_argument("--self-cond", action="store_true", default=None,
-                   help="flow only: the net also sees its previous x̂_0 (genplanner.selfcond); with --init "
-                        "from a net without it, the new input starts at zero weight")
-    t.add_argument("--base-channels", type=int, default=None)
-    t.add_argument("--res-blocks", type=int, default=None,
-                   help="res blocks per level (default 1; --resume keeps the saved run's; above the --init parent's grows it)")
-    t.add_argument("--attn-levels", type=int, nargs="+", default=None,
-                   help="U-Net levels with self-attention after each block (0 = full resolution; default 3). "
-                        "With --init, attention the weights lack starts as the identity")
-    t.add_argument("--eval-every", type=int, default=500)
-    t.add_argument("--ckpt-every", type=int, default=250)
-    t.add_argument("--train-seed", type=int, default=0)
-    t.add_argument("--runs", type=Path, default=Path("runs"), help="checkpoint folder (default runs/)")
-    t.add_argument("--name", default=None, help="run name (default KIND-SIZE[-CONDITIONING])")
-    t.add_argument("--resume", action="store_true",
-                   help="continue runs/NAME/last.pt exactly, else warm-restart from model_store/NAME.pt")
-    t.add_argument("--init", type=Path, default=None, help="initial weights (checkpoint or exported model), e.g. a smaller size")
-    t.add_argument("--store", type=Path, default=Path("model_store"))
-    t.add_argument("--max-minutes", type=float, default=None, help="stop (and checkpoint) after this long")
-    t.add_argument("--no-progress", action="store_true")
+                   help="weight of a row whose plan fails (default 1)")
+    t.add_argument("--n-train", type=int, default=None, metavar="N", help="train mazes (default: Table 1's)")
+    t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all", metavar="C",
+                   help="channels shown: all walls start_goal none")
+    t.add_argument("--self-cond", action="store_true", default=None, help="flow: the net also sees its last x̂_0")
+    t.add_argument("--base-channels", type=int, default=None, metavar="N", help="U-Net width (default 16)")
+    t.add_argument("--res-blocks", type=int, default=None, metavar="N", help="res blocks per level (default 1)")
+    t.add_argument("--attn-levels", type=int, nargs="+", default=None, metavar="L",
+                   help="levels with attention (default 3)")
+    t.add_argument("--eval-every", type=int, default=500, metavar="N", help="held-out check every N steps")
+    t.add_argument("--ckpt-every", type=int, default=250, metavar="N", help="checkpoint every N steps")
+    t.add_argument("--train-seed", type=int, default=0, metavar="S", help="weights, batches and noise (default 0)")
+    t.add_argument("--runs", type=Path, default=Path("runs"), metavar="DIR", help="checkpoints (default runs/)")
+    t.add_argument("--name", default=None, help="run name (default KIND-SIZE[-COND])")
+    t.add_argument("--resume", action="store_true", help="continue RUNS/NAME/last.pt, else STORE/NAME.pt")
+    t.add_argument("--init", type=Path, default=None, metavar="PT", help="start from these weights (or grow them)")
+    t.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR",
+                   help="exported models (default model_store/)")
+    _family_option(t)
+    t.add_argument("--max-minutes", type=float, default=None, metavar="M", help="stop (and checkpoint) after M")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
     _common(t)
 
-    r = sub.add_parser("reflow", help="reflow couplings: noises and the verified plans a FlowPlanner makes from them")
-    r.add_argument("--teacher", type=Path, required=True, help="an exported FlowPlanner, e.g. model_store/flow-48.pt")
-    r.add_argument("--out", type=Path, required=True, help="the couplings .npz to write")
-    r.add_argument("--steps", type=int, default=10, help="the teacher's Euler steps")
-    r.add_argument("--tries", type=int, default=4, help="noises drawn per maze until a plan is valid and single-path")
-    r.add_argument("--limit", type=int, default=None, help="only the first N train mazes")
-    r.add_argument("--n-train", type=int, default=None, help="train mazes (default: Table 1's count)")
-    _common(r)
-
-    ds = sub.add_parser("distill", help="fixed one-step targets: the shortest route nearest a FlowPlanner's "
-                                        "verified best-of-K plan for each train maze (training.distill)")
-    ds.add_argument("--teacher", type=Path, required=True, help="an exported FlowPlanner, e.g. model_store/flow-48-1step.pt")
-    ds.add_argument("--out", type=Path, required=True, help="the targets .npz to write")
-    ds.add_argument("--samples", type=_positive_int, default=8, help="candidates per maze (candidate i on symmetry i mod 8)")
-    ds.add_argument("--steps", type=_positive_int, default=1, help="the teacher's Euler steps per candidate")
-    ds.add_argument("--sample-seed", type=int, default=0, help="seed of the candidates' noise")
-    ds.add_argument("--limit", type=_positive_int, default=None, help="only the first N train mazes")
-    ds.add_argument("--n-train", type=int, default=None, help="train mazes (default: Table 1's count)")
-    _common(ds)
-
-    e = sub.add_parser("eval", help="the paper's tables on the committed checkpoints")
-    e.add_argument("--store", type=Path, default=Path("model_store"))
-    e.add_argument("--out", type=Path, default=Path("docs/results"))
-    e.add_argument("--tables", nargs="+", default=["2", "3", "4", "verifier"],
-                   help="which tables: 2 3 4 verifier verifier-cnn generalisation")
-    e.add_argument("--limit", type=int, default=None, help="evaluate only the first N eval mazes")
-    e.add_argument("--sizes", type=int, nargs="+", default=None, help="grid sizes for Table 2 / verifier (default all)")
+    e = verb("eval", "the paper's tables on the committed checkpoints")
+    e.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR")
+    e.add_argument("--out", type=Path, default=Path("docs/results"), metavar="DIR")
+    e.add_argument("--tables", nargs="+", default=["2", "3", "4", "verifier"], metavar="T",
+                   help="2 3 4 verifier verifier-cnn generalisation")
+    e.add_argument("--limit", type=int, default=None, metavar="N", help="only the first N eval mazes")
+    e.add_argument("--sizes", type=int, nargs="+", default=None, metavar="N", help="Table 2 / verifier sizes")
     e.add_argument("--figures", action="store_true", help="also render the Fig. 4/5/6 PNGs")
-    e.add_argument("--kinds", nargs="+", default=None, choices=["flow", "diff"],
-                   help="Table 4: only these models (default flow diff)")
-    e.add_argument("--steps", type=int, nargs="+", default=None, choices=[50, 30, 20, 10, 5, 1],
-                   help="Table 4: only these of the paper's step counts 50 30 20 10 5 1 (default all); "
-                        "a part of Table 4 gets its own file, e.g. tables_4_size48_diff_steps50.md")
-    e.add_argument("--no-guidance", action="store_true",
-                   help="sample every planner without the guide its card names (files get an _unguided suffix)")
+    e.add_argument("--kinds", nargs="+", default=None, choices=["flow", "diff"], metavar="K",
+                   help="Table 4: only these of flow diff")
+    e.add_argument("--steps", type=int, nargs="+", default=None, choices=[50, 30, 20, 10, 5, 1], metavar="S",
+                   help="Table 4: only these step counts (own file)")
+    e.add_argument("--no-guidance", action="store_true", help="ignore the cards' guides (_unguided files)")
     _common(e)
 
-    x = sub.add_parser("export", help="TorchScript + model card into model_store/")
+    x = verb("export", "TorchScript + model card into model_store/")
     x.add_argument("checkpoints", type=Path, nargs="*", help="runs/NAME/last.pt files")
-    x.add_argument("--refresh-latency", action="store_true",
-                   help="only re-measure the per-call latency in every card of --store (only --name's with --name)")
-    x.add_argument("--store", type=Path, default=Path("model_store"))
-    x.add_argument("--name", default=None,
-                   help="store name (default KIND-SIZE[-CONDITIONING]; one checkpoint only), e.g. flow-48-reflow")
-    x.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the card on the first N eval mazes (default all)")
+    x.add_argument("--refresh-latency", action="store_true", help="only re-measure the cards' latency")
+    x.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR")
+    x.add_argument("--name", default=None, help="store name (one checkpoint only)")
+    x.add_argument("--eval-mazes", type=_positive_int, default=None, metavar="N", help="score on N eval mazes")
     x.add_argument("--storage", choices=sorted(exported.STORAGE), default=exported.DEFAULT_STORAGE,
-                   help="dtype the weights are stored in (loaded back as float32; genplanner.exported)")
-    _common(x)
+                   metavar="DTYPE", help=f"weights dtype: {' or '.join(sorted(exported.STORAGE))}")
+    _common(x, dataset=False)
 
-    sp = sub.add_parser("soup", help="average the EMA weights of several nets into one run checkpoint (training.soup)")
-    sp.add_argument("sources", type=Path, nargs="+",
-                    help="run checkpoints (runs/NAME/last.pt) or exported models (card beside them), one architecture")
+    sp = verb("soup", "average the EMA weights of nets into one checkpoint")
+    sp.add_argument("sources", type=Path, nargs="+", help="run checkpoints or exported models, one architecture")
     sp.add_argument("--out", type=Path, required=True, help="the soup's checkpoint, e.g. runs/soup/last.pt")
 
-    en = sub.add_parser("ensemble", help="export the mean output of several exported nets as one model (training.ensemble)")
-    en.add_argument("sources", type=Path, nargs="+", help="exported models (.pt, card beside each) of one kind, size and input")
-    en.add_argument("--name", required=True, help="store name of the ensemble, e.g. flow-32")
-    en.add_argument("--store", type=Path, default=Path("model_store"))
-    en.add_argument("--labels", nargs="+", default=None,
-                    help="where each source came from, one per source, for the card (default: the paths)")
-    en.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the card on the first N eval mazes (default all)")
+    en = verb("ensemble", "export the mean output of exported nets as one model")
+    en.add_argument("sources", type=Path, nargs="+", help="exported models of one kind, size and input")
+    en.add_argument("--name", required=True, help="store name, e.g. flow-32")
+    en.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR")
+    en.add_argument("--labels", nargs="+", default=None, help="each source's origin (default: paths)")
+    en.add_argument("--eval-mazes", type=_positive_int, default=None, metavar="N", help="score on N eval mazes")
     en.add_argument("--storage", choices=sorted(exported.STORAGE), default=exported.DEFAULT_STORAGE,
-                    help="dtype the weights are stored in (loaded back as float32; genplanner.exported)")
-    _common(en)
+                    metavar="DTYPE", help=f"weights dtype: {' or '.join(sorted(exported.STORAGE))}")
+    _common(en, dataset=False)
 
-    gd = sub.add_parser("guide", help="give an exported planner an autoguidance guide (training.guide)")
+    gd = verb("guide", "give an exported planner an autoguidance guide")
     gd.add_argument("name", help="the planner in --store, e.g. flow-48")
-    gd.add_argument("--guide", type=Path, default=None,
-                    help="an exported net of the same kind and size (and its card beside it), e.g. an older export")
-    gd.add_argument("--weight", type=float, default=2.0, help="guidance weight w >= 1 (default 2; 1 = no guidance)")
+    gd.add_argument("--guide", type=Path, default=None, metavar="PT", help="a weaker export of the same kind and size")
+    gd.add_argument("--weight", type=float, default=2.0, metavar="W", help="w >= 1 (default 2; 1 = none)")
     gd.add_argument("--interval", type=float, nargs=2, default=[0.0, 1.0], metavar=("LO", "HI"),
-                    help="guide only the steps whose network time t (0..1, noise at 1) is in [LO, HI] (default 0 1)")
-    gd.add_argument("--min-steps", type=int, default=1, metavar="N",
-                    help="guide only runs of at least N sampler steps; shorter runs use the planner alone (default 1)")
-    gd.add_argument("--source", default="", help="where the guide came from, for the card (e.g. a git revision)")
+                    help="guide steps with t in [LO, HI] (default 0 1)")
+    gd.add_argument("--min-steps", type=int, default=1, metavar="N", help="guide runs of N+ steps (default 1)")
+    gd.add_argument("--source", default="", help="where the guide came from, for the card")
     gd.add_argument("--remove", action="store_true", help="drop the planner's guide instead")
-    gd.add_argument("--store", type=Path, default=Path("model_store"))
-    gd.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the guided planner on the first N eval mazes")
-    _common(gd)
+    gd.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR")
+    gd.add_argument("--eval-mazes", type=_positive_int, default=None, metavar="N", help="score on N eval mazes")
+    _common(gd, dataset=False)
 
-    sh = sub.add_parser("shift", help="set the Euler time shift an exported FlowPlanner is sampled with (training.shift)")
-    sh.add_argument("name", help="the flow planner in --store, e.g. flow-48")
-    sh.add_argument("--time-shift", type=float, default=None,
-                    help="s > 0: Euler times t' = s t / (1 + (s - 1) t); s > 1 puts more steps near the noise end")
-    sh.add_argument("--remove", action="store_true", help="back to the uniform schedule")
-    sh.add_argument("--source", default="", help="where the choice was made, for the card")
-    sh.add_argument("--store", type=Path, default=Path("model_store"))
-    sh.add_argument("--eval-mazes", type=_positive_int, default=None, help="score the shifted planner on the first N eval mazes")
-    _common(sh)
-
-    c = sub.add_parser("curves", help="learning curves (validity vs CPU-hours) from the model cards")
-    c.add_argument("--store", type=Path, default=Path("model_store"))
-    c.add_argument("--out", type=Path, default=Path("docs/results/learning_curves.md"))
+    c = verb("curves", "learning curves (validity vs CPU-hours) of the cards")
+    c.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR")
+    c.add_argument("--out", type=Path, default=Path("docs/results/learning_curves.md"), metavar="MD")
 
     args = ap.parse_args(argv)
     if getattr(args, "threads", None):
@@ -259,7 +185,11 @@ def main(argv: list[str] | None = None) -> int:
         import time
         for size in args.size:
             t0 = time.time()
-            data = ensure_dataset(table1_config(size, args.seed, args.density), args.data_dir)
+            try:
+                cfg = _data_config(args, size)
+            except ValueError as e:
+                ap.error(str(e))
+            data = ensure_dataset(cfg, args.data_dir)
             print(f"{size}x{size}: {len(data['train']['walls'])} train / {len(data['eval']['walls'])} eval "
                   f"({time.time() - t0:.1f} s)")
         return 0
@@ -278,30 +208,21 @@ def main(argv: list[str] | None = None) -> int:
             mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
         except ValueError as e:
             ap.error(str(e))
-        from .distill import load_targets
-        from .reflow import load_couplings
-        teacher = _teacher_sha256(ap, "--couplings", args.couplings, load_couplings)
-        targets_teacher = _teacher_sha256(ap, "--onestep-targets", args.onestep_targets, load_targets)
         try:
             tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
                                warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay,
                                seed=args.train_seed, augment=args.augment, relabel=args.relabel,
-                               diff_weighting=args.diff_weighting,
-                               couplings=str(args.couplings or ""), couplings_teacher=teacher,
-                               t1_fraction=args.t1_fraction, length_power=args.length_power,
-                               onpolicy_fraction=args.onpolicy_fraction, onpolicy_steps=args.onpolicy_steps,
+                               diff_weighting=args.diff_weighting, t1_fraction=args.t1_fraction,
+                               length_power=args.length_power, onpolicy_fraction=args.onpolicy_fraction,
                                onpolicy_loss=args.onpolicy_loss, onestep_fraction=args.onestep_fraction,
-                               onestep_loss=args.onestep_loss, onestep_lean=args.onestep_lean,
-                               onestep_fail_weight=args.onestep_fail_weight,
-                               onestep_tie_noise=args.onestep_tie_noise,
-                               onestep_tie_right=args.onestep_tie_right,
-                               onestep_cell_weight=args.onestep_cell_weight,
-                               onestep_targets=str(args.onestep_targets or ""),
-                               onestep_targets_teacher=targets_teacher,
+                               onestep_loss=args.onestep_loss, onestep_fail_weight=args.onestep_fail_weight,
                                precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
         except ValueError as e:
             ap.error(str(e))
-        run = RunConfig(table1_config(args.size, args.seed, args.density, args.n_train), mcfg, tcfg)
+        try:
+            run = RunConfig(_data_config(args, args.size), mcfg, tcfg)
+        except ValueError as e:
+            ap.error(str(e))
         try:
             st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,
                        store_file=args.store / f"{name}.pt", max_minutes=args.max_minutes,
@@ -369,67 +290,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.name} guided by {entry['guide']} (w = {entry['weight']:g}, t in {entry['interval']}, runs of {entry['min_steps']}+ steps): validity {ev['validity']:.1f}% "
               f"single-path {ev['single_path']:.1f}% ({ev['n']} mazes, {ev['steps']} steps), "
               f"{entry['latency_ms_per_call']['batch_1']} ms per step at batch 1")
-        return 0
-
-    if args.cmd == "shift":
-        from .shift import remove as remove_shift, set_shift
-        if args.remove:
-            print(f"{args.name}: uniform schedule" if remove_shift(args.store, args.name) else f"{args.name} had no time shift")
-            return 0
-        if args.time_shift is None:
-            ap.error("shift: --time-shift S is required (or --remove)")
-        try:
-            ev = set_shift(args.store, args.name, args.time_shift, args.data_dir, eval_mazes=args.eval_mazes,
-                           source=args.source)
-        except ValueError as e:
-            ap.error(str(e))
-        print(f"{args.name} sampled with time shift {args.time_shift:g}{' (guided)' if ev['guided'] else ''}: "
-              f"validity {ev['validity']:.1f}% single-path {ev['single_path']:.1f}% ({ev['n']} mazes, {ev['steps']} steps)")
-        return 0
-
-    if args.cmd == "reflow":
-        import time
-        from genplanner.samplers import time_shift
-
-        from .export import sha256
-        from .reflow import make_couplings, save_couplings
-        teacher, cfg, train_split = _flow_teacher(ap, args)
-        n = len(train_split["walls"]) if args.limit is None else min(args.limit, len(train_split["walls"]))
-        t0 = time.time()
-        try:
-            pairs = make_couplings(teacher, train_split, steps=args.steps, tries=args.tries, seed=args.seed, n=n)
-        except ValueError as e:
-            ap.error(str(e))
-        meta = {"teacher": str(args.teacher), "teacher_sha256": sha256(args.teacher), "steps": args.steps,
-                "teacher_time_shift": time_shift(teacher),
-                "tries": args.tries, "seed": args.seed, "mazes": n, "data": asdict(cfg)}
-        save_couplings(args.out, pairs, meta)
-        first = int((pairs["tries_used"] == 1).sum())
-        print(json.dumps({"out": str(args.out), "pairs": len(pairs["maze_index"]), "mazes": n,
-                          "first_try": first, "seconds": round(time.time() - t0, 1)}))
-        return 0
-
-    if args.cmd == "distill":
-        import time
-
-        from .distill import make_targets, save_targets, summary
-        from .export import sha256
-        teacher, cfg, train_split = _flow_teacher(ap, args)
-        t0 = time.time()
-
-        def report(done, n):
-            if done % 600 < 12 or done == n:
-                print(f"{done}/{n} mazes ({time.time() - t0:.0f} s)", flush=True)
-        try:
-            tg = make_targets(teacher, train_split, samples=args.samples, steps=args.steps,
-                              seed=args.sample_seed, n=args.limit, progress=report)
-        except ValueError as e:
-            ap.error(str(e))
-        meta = {"teacher": str(args.teacher), "teacher_sha256": sha256(args.teacher), "samples": args.samples,
-                "steps": args.steps, "sample_seed": args.sample_seed, "mazes": len(tg["maze_index"]),
-                "data": asdict(cfg)}
-        save_targets(args.out, tg, meta)
-        print(json.dumps({"out": str(args.out), **summary(tg), "seconds": round(time.time() - t0, 1)}))
         return 0
 
     if args.cmd == "curves":

@@ -20,12 +20,12 @@ from genplanner.astar import astar, belief_costs, route_mask
 from genplanner.maze import Maze
 
 
-def canonical_paths(cond: torch.Tensor, belief: torch.Tensor | None = None, right: float = 0.0) -> torch.Tensor:
+def canonical_paths(cond: torch.Tensor, belief: torch.Tensor | None = None) -> torch.Tensor:
     """(B, 1, H, W) path maps in {-1, 1}: the A* route of each maze of cond
     ((B, 3+, H, W) walls, start, goal channels first).  With ``belief``
     ((B, 1, H, W) plan estimates), among the shortest routes the one that
-    agrees best with it (``genplanner.astar.belief_costs``; training.onpolicy),
-    leaning ``right`` (δ) to routes further right.  Raises MazeError (a
+    agrees best with it (``genplanner.astar.belief_costs``; training.onpolicy).
+    Raises MazeError (a
     ValueError) for a row that is not a maze (:meth:`Maze.from_masks`),
     ValueError for one with no route."""
     c = cond[:, :3].detach().cpu().numpy() > 0.5
@@ -33,7 +33,7 @@ def canonical_paths(cond: torch.Tensor, belief: torch.Tensor | None = None, righ
     out = np.empty((c.shape[0], 1) + c.shape[2:], dtype=np.float32)
     for i, (walls, start, goal) in enumerate(c):
         maze = Maze.from_masks(walls, start, goal)
-        route = astar(maze.walls, maze.start, maze.goal, None if bel is None else belief_costs(bel[i], right))
+        route = astar(maze.walls, maze.start, maze.goal, None if bel is None else belief_costs(bel[i]))
         if route is None:
             raise ValueError(f"row {i}: the maze has no start-goal route")
         out[i, 0] = route_mask(route, maze.shape)

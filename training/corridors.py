@@ -8,29 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from genplanner.astar import astar, route_mask
-
-
-def dfs_maze(cells: int, rng: np.random.Generator) -> np.ndarray:
-    """(2*cells+1, 2*cells+1) bool walls of a perfect maze."""
-    size = 2 * cells + 1
-    walls = np.ones((size, size), dtype=bool)
-    seen = np.zeros((cells, cells), dtype=bool)
-    stack = [(int(rng.integers(cells)), int(rng.integers(cells)))]
-    seen[stack[0]] = True
-    walls[2 * stack[0][0] + 1, 2 * stack[0][1] + 1] = False
-    while stack:
-        r, c = stack[-1]
-        options = [(r + dr, c + dc) for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))
-                   if 0 <= r + dr < cells and 0 <= c + dc < cells and not seen[r + dr, c + dc]]
-        if not options:
-            stack.pop()
-            continue
-        nr, nc = options[int(rng.integers(len(options)))]
-        seen[nr, nc] = True
-        walls[2 * nr + 1, 2 * nc + 1] = False
-        walls[r + nr + 1, c + nc + 1] = False  # the wall between the two cells
-        stack.append((nr, nc))
-    return walls
+from genplanner.families import dfs_maze  # noqa: F401  (the report's mazes, drawn as before)
 
 
 def corridor_split(size: int, n: int, seed: int = 0, min_length: int = 20) -> dict[str, np.ndarray]:

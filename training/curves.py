@@ -29,7 +29,7 @@ def render(store: Path, names: list[str] | None = None) -> str:
            "steps, EMA weights), from each card's `training.history`; written by `python -m training curves`. "
            "CPU-hours = the training processes' CPU time (all threads) / 3600, counting the curriculum "
            "parents' compute and the periodic evaluations; rows written before that count existed "
-           "(session 8 and earlier) use wall seconds × threads / 3600, pauses included.", ""]
+           "(before commit 555c62b, 2026-12-15) use wall seconds × threads / 3600, pauses included.", ""]
     for name in names:
         card = cards.get(name)
         if card is None:

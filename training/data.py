@@ -38,6 +38,7 @@ class DataConfig:
     min_length: int
     density: tuple[float, float] = (0.3, 0.3)  # (lo, hi); lo == hi is a fixed density
     seed: int = 0
+    family: str = ""  # "": Table 1's random fields; else training.family_data's mixture or one family
 
     @staticmethod
     def from_dict(d: dict) -> "DataConfig":
@@ -73,7 +74,7 @@ def table1_config(size: int, seed: int = 0, density: tuple[float, float] = (0.3,
 
 def beyond_table1(cfg: DataConfig) -> bool:
     """True when a dataset's train split is not Table 1's (a results table says so)."""
-    return cfg.size not in TABLE1 or cfg.n_train != TABLE1[cfg.size]["n_train"]
+    return cfg.size not in TABLE1 or cfg.n_train != TABLE1[cfg.size]["n_train"] or bool(cfg.family)
 
 
 def parse_density(text: str) -> tuple[float, float]:
@@ -86,7 +87,10 @@ def parse_density(text: str) -> tuple[float, float]:
 
 
 def _chunk(args) -> dict[str, np.ndarray]:
-    size, n, min_length, density, seed, split_id, k = args
+    size, n, min_length, density, seed, split_id, k, family = args
+    if family:  # the families' mazes (their own densities and route floors)
+        from .family_data import family_chunk
+        return family_chunk(size, n, family, np.random.default_rng(np.random.SeedSequence([seed, split_id, k, 65])))
     rng = np.random.default_rng(np.random.SeedSequence([seed, split_id, k]))
     out = {name: np.zeros((n, size, size), np.uint8) for name in ("walls", "start", "goal", "path")}
     lengths = np.zeros(n, np.int32)
@@ -115,7 +119,7 @@ def _chunk(args) -> dict[str, np.ndarray]:
 def generate_split(cfg: DataConfig, split: str, workers: int | None = None) -> dict[str, np.ndarray]:
     """Generate one split as uint8 arrays walls/start/goal/path (N, H, W) + length (N,)."""
     n = cfg.n_train if split == "train" else cfg.n_eval
-    jobs = [(cfg.size, min(CHUNK, n - i), cfg.min_length, cfg.density, cfg.seed, SPLIT_IDS[split], k)
+    jobs = [(cfg.size, min(CHUNK, n - i), cfg.min_length, cfg.density, cfg.seed, SPLIT_IDS[split], k, cfg.family)
             for k, i in enumerate(range(0, n, CHUNK))]
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     if workers > 1:
@@ -186,6 +190,8 @@ def load_npz(path: Path) -> tuple[dict[str, np.ndarray], DataConfig]:
 
 def dataset_paths(data_dir: Path, cfg: DataConfig) -> dict[str, Path]:
     tag = f"maze{cfg.size}_seed{cfg.seed}_d{cfg.density[0]:g}-{cfg.density[1]:g}"
+    if cfg.family:
+        tag = f"maze{cfg.size}_seed{cfg.seed}_{cfg.family}"
     # a train split of another size than Table 1's gets its own file; the eval split is shared
     train_tag = tag + ("" if not beyond_table1(cfg) else f"_n{cfg.n_train}")
     return {"train": Path(data_dir) / f"{train_tag}_train.npz", "eval": Path(data_dir) / f"{tag}_eval.npz"}
@@ -209,7 +215,7 @@ def ensure_dataset(cfg: DataConfig, data_dir: Path, workers: int | None = None):
 def _stored_config(cfg: DataConfig, split: str) -> DataConfig:
     """The config saved with a split: the eval split does not depend on n_train,
     so it is saved (and its file is byte-identical) whatever train size asked for it."""
-    if split == "eval" and cfg.size in TABLE1:
+    if split == "eval" and cfg.size in TABLE1 and not cfg.family:
         t1 = table1_config(cfg.size, cfg.seed, cfg.density)
         if replace(cfg, n_train=t1.n_train) == t1:
             return t1

@@ -6,7 +6,7 @@
 The sources are exported models, each with its card beside it; each file must
 match its card's sha256. They must agree on everything a sampler or a caller
 sees: kind, grid size, conditioning, the x̂_0 input, the step counts the card
-allows, the sampler and its time shift. A guide named in a source's card is not
+allows and the sampler. A guide named in a source's card is not
 carried over (the members are bare nets); give the ensemble a guide with
 ``python -m training guide``. A source that is itself an ensemble is refused:
 name its members instead.
@@ -27,7 +27,7 @@ from pathlib import Path
 import torch
 
 from genplanner import exported
-from genplanner.guidance import with_sampling
+from genplanner.guidance import check_sampling
 from genplanner.metrics import summarize
 from genplanner.nn.ensemble import Ensemble
 
@@ -38,7 +38,7 @@ from .predict import predict, score
 from .train import prior_cpu_seconds
 
 # what every member's card must agree on (None: a card that does not name it)
-SAME = ("kind", "grid_size", "conditioning", "default_steps", "max_steps", "one_step", "sampler", "time_shift")
+SAME = ("kind", "grid_size", "conditioning", "default_steps", "max_steps", "one_step", "sampler")
 
 
 def member_calls(card: dict) -> int:
@@ -57,6 +57,10 @@ def _source(path: Path) -> tuple[Path, dict]:
         raise ValueError(f"{path} is an ensemble itself; name its members instead")
     if card.get("sha256") and sha256(path) != card["sha256"]:
         raise ValueError(f"{path} does not match the sha256 in its card")
+    try:
+        check_sampling(card)
+    except RuntimeError as e:
+        raise ValueError(f"{path}: {e}") from None
     return path, card
 
 
@@ -99,7 +103,7 @@ def build(sources: list[Path], store: Path, name: str, data_dir: Path, eval_maze
 
         first = cards[0]
         kind, size, steps = first["kind"], int(first["grid_size"]), int(first["default_steps"])
-        model = with_sampling(exported.load(tmp_model), first)  # scored as every reader will load it
+        model = exported.load(tmp_model)  # scored as every reader will load it
         ev = ensure_dataset(DataConfig.from_dict(first["config"]["data"]), data_dir)["eval"]
         metrics = summarize(score(ev, predict(kind, model, ev, n=eval_mazes, steps=steps)))
 
@@ -129,7 +133,6 @@ def build(sources: list[Path], store: Path, name: str, data_dir: Path, eval_maze
                          "threads": first["training"].get("threads"), "history": history},
             "data_seed": first.get("data_seed"),
             "eval": dict(metrics, steps=steps, split="eval", seed=0),
-            **({"time_shift": first["time_shift"]} if "time_shift" in first else {}),
             **({"one_step": True} if first.get("one_step") else {}),
             **file_fields(model, size, tmp_model),
         }

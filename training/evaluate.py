@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from genplanner.guidance import FULL, card_sampler, card_time_shift, guide_entry, guide_interval, guide_min_steps, load_planner
+from genplanner.guidance import FULL, guide_entry, guide_interval, guide_min_steps, load_planner
 from genplanner.maze import Maze
 from genplanner.metrics import summarize
 from genplanner.symmetry import from_candidates, to_candidates
@@ -25,6 +25,7 @@ from genplanner.verifier import best_of
 
 from .data import TABLE1, DataConfig, beyond_table1, ensure_dataset, table1_config
 from .ensemble import member_calls
+from .figures import render_all
 from .generalisation import SPLITS as GENERALISATION_SPLITS, generalisation_split
 from .generalisation import label as generalisation_label
 from .predict import conditions, predict, score
@@ -62,19 +63,12 @@ def load_model(store: Path, name: str, guidance: bool = True):
 
 
 def guidance_note(card: dict, steps: int | None = None) -> str:
-    """' (autoguided, w = 2: ...)' for a guided planner sampled with ``steps``
-    steps, else '' (no guide, or a run too short for it: ``min_steps``); then
-    ' (Euler time shift s = ...)' for a card with a time shift (``training.shift``),
-    ' (ensemble: ...)' first for an ensemble (``training.ensemble``),
-    and ' (Heun sampler: ...)' for a flow card that names heun."""
-    shift = card_time_shift(card)
+    """' (ensemble: ...)' for an ensemble (``training.ensemble``), then
+    ' (autoguided, w = 2: ...)' for a guided planner sampled with ``steps``
+    steps, else '' (no guide, or a run too short for it: ``min_steps``)."""
     k = member_calls(card)
     note = (f" (ensemble: mean output of {k} nets, {k} network calls per planner call)" if k > 1 else "")
-    note += _guide_note(card, steps) + (f" (Euler time shift s = {shift:g})" if shift != 1.0 else "")
-    if card.get("kind") == "flow" and card_sampler(card) == "heun":
-        calls = f"{2 * steps - 1} network calls" if steps else "2 S - 1 network calls for S steps"
-        note += f" (Heun sampler: {calls})"
-    return note
+    return note + _guide_note(card, steps)
 
 
 def _guide_note(card: dict, steps: int | None) -> str:
@@ -121,8 +115,6 @@ def _config_note(config: dict) -> str:
         notes.append("dihedral augmentation" + (", relabelled by A*" if train_cfg.get("relabel") else ""))
     if train_cfg.get("diff_weighting", "uniform") != "uniform":
         notes.append(f"{train_cfg['diff_weighting']} ε-loss weighting")
-    if train_cfg.get("couplings"):
-        notes.append("reflow couplings")
     if train_cfg.get("t1_fraction"):
         notes.append(f"{train_cfg['t1_fraction']:.0%} of rows at t=1")
     if train_cfg.get("length_power"):
@@ -130,19 +122,9 @@ def _config_note(config: dict) -> str:
     if train_cfg.get("onpolicy_fraction"):
         notes.append(f"{train_cfg['onpolicy_fraction']:.0%} of rows on the sampler's own states")
     if train_cfg.get("onestep_fraction"):
-        fixed = train_cfg.get("onestep_targets")
-        notes.append(f"{train_cfg['onestep_fraction']:.0%} of rows one-step, "
-                     + ("fixed targets from a teacher's verified best-of-K" if fixed else "self-consistent targets")
-                     + (f", routes from the mean x̂_0 of {train_cfg['onestep_lean']} noises"
-                        if train_cfg.get("onestep_lean", 1) > 1 else "")
+        notes.append(f"{train_cfg['onestep_fraction']:.0%} of rows one-step, self-consistent targets"
                      + (f", rows whose plan is not single-path weighted ×{train_cfg['onestep_fail_weight']:g}"
-                        if train_cfg.get("onestep_fail_weight", 1) != 1 else "")
-                     + (f", cells of the wrong sign weighted ×{train_cfg['onestep_cell_weight']:g}"
-                        if train_cfg.get("onestep_cell_weight", 1) != 1 else "")
-                     + (f", ties broken by the noise (δ = {train_cfg['onestep_tie_noise']:g})"
-                        if train_cfg.get("onestep_tie_noise") else "")
-                     + (f", ties leaning right (δ = {train_cfg['onestep_tie_right']:g} per column)"
-                        if train_cfg.get("onestep_tie_right") else ""))
+                        if train_cfg.get("onestep_fail_weight", 1) != 1 else ""))
     return "; ".join(notes)
 
 
@@ -319,8 +301,7 @@ def run_eval(args) -> dict:
         results["tables"]["generalisation"] = tg
 
     if getattr(args, "figures", False):
-        from .figures import render_all
-        md += ["\n## Figures\n"] + [f"![{p.stem}]({p.name})" for p in render_all(store, data, out, guidance=guidance)]
+        md += ["\n## Figures\n"] + [f"![{p.stem}]({p.name})" for p in render_all(store, data, out, load_model)]
 
     tag = "_".join(args.tables) + ("" if sizes == SIZES else "_size" + "-".join(map(str, sizes)))
     if "4" in args.tables and (t4_kinds, t4_steps) != (T4_KINDS, T4_STEPS):  # a part of Table 4

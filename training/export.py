@@ -37,7 +37,7 @@ def sha256(path: Path) -> str:
 
 def training_threads(sd: dict) -> int:
     """The torch threads the run trained with, as its checkpoint says.  Checkpoints
-    written before session 30 do not say; they get this process's count, as their
+    written before commit 2788125 (2026-12-18) do not say; they get this process's count, as their
     cards did (``training.curves`` multiplies the wall seconds of the oldest
     history rows by it)."""
     return int(sd.get("threads") or torch.get_num_threads())

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from PIL import Image
@@ -15,6 +16,7 @@ from genplanner.maze import Maze
 from .predict import predict
 
 CELL_PX = 6
+Loader = Callable[[Path, str], "tuple | None"]
 
 
 def _tile(maze: Maze, mask: np.ndarray | None) -> Image.Image:
@@ -35,14 +37,11 @@ def _maze(arrays, i) -> Maze:
     return Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
 
 
-def render_all(store: Path, data: dict, out: Path, n: int = 2, guidance: bool = True) -> list[Path]:
+def render_all(store: Path, data: dict, out: Path, load_model: Loader, n: int = 2) -> list[Path]:
     """Write fig4_48.png, fig5_32.png (columns: ground truth, CNN, Diff, Flow)
     and fig6_x0.png (rows Diff, Flow; x̂_0 at 5 points of a 50-step run).
-    ``guidance``: sample guided planners with their guide (as the tables do)."""
-    from .evaluate import load_model as _load
-
-    def load_model(store, name):
-        return _load(store, name, guidance)
+    ``load_model(store, name)`` gives (model, card) or None: the evaluation's
+    own loader, so the figures sample with the tables' guidance setting."""
     written = []
     for size, fname in ((48, "fig4_48.png"), (32, "fig5_32.png")):
         arrays = data[size]

@@ -77,9 +77,6 @@ def attach(store: Path, name: str, guide_src: Path, weight: float, data_dir: Pat
              # in a guided step (an ensemble planner's K member calls + the guide); steps outside the interval cost K
              "network_calls_per_step": member_calls(card) + 1}
     card["guidance"] = entry
-    # a time shift's score was measured without this guide; the entry's own eval
-    # below samples on the card's shift (load_planner), so it is the one to read
-    card.pop("time_shift_eval", None)
     module, _ = load_planner(planner, card)
 
     ev = ensure_dataset(DataConfig.from_dict(card["config"]["data"]), data_dir)["eval"]

@@ -1,7 +1,7 @@
 """Training losses for the three model kinds (paper §4.2).
 
-- flow: x_t = (1 - t) x_0 + t x_1, t ~ U[0, 1], MSE to the velocity x_1 - x_0 (eq. 2, 4, 5);
-        x_1 is fresh noise, or the noise a reflow pair couples to x_0
+- flow: x_t = (1 - t) x_0 + t x_1, t ~ U[0, 1], x_1 fresh noise, MSE to the
+        velocity x_1 - x_0 (eq. 2, 4, 5)
 - diff: DDPM ε-prediction, i ~ U{0..T-1}, MSE to ε (eq. 1, 3), optionally
         weighted per step (``diff_weight``, below)
 - cnn:  one pass from the condition, binary cross-entropy on the path logits
@@ -66,19 +66,15 @@ def _self_conditioned(model, x_t, t, cond, generator) -> torch.Tensor:
 
 
 def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: torch.Generator,
-            diff_weighting: str = "uniform", x1: torch.Tensor | None = None,
-            t1_fraction: float = 0.0, self_cond: bool = False) -> torch.Tensor:
+            diff_weighting: str = "uniform", t1_fraction: float = 0.0, self_cond: bool = False) -> torch.Tensor:
     """self_cond: flow only, the net takes x̂_0 as a fourth condition channel
-    (the module docstring); x1: flow only, the noise coupled to each x0 (reflow pairs,
-    :mod:`training.reflow`) instead of a fresh independent draw; t1_fraction:
-    the share of rows trained at t = 1 exactly (the one-step sampler's only
-    call) rather than at t ~ U[0, 1]."""
+    (the module docstring); t1_fraction: flow only, the share of rows trained
+    at t = 1 exactly (the one-step sampler's only call) rather than at t ~ U[0, 1]."""
     b = x0.shape[0]
-    if kind != "flow" and (x1 is not None or t1_fraction or self_cond):
-        raise ValueError("coupled noise, t1_fraction and self_cond are for the flow objective only")
+    if kind != "flow" and (t1_fraction or self_cond):
+        raise ValueError("t1_fraction and self_cond are for the flow objective only")
     if kind == "flow":
-        if x1 is None:
-            x1 = torch.randn(x0.shape, generator=generator).to(x0)
+        x1 = torch.randn(x0.shape, generator=generator).to(x0)
         t = torch.rand(b, generator=generator)
         if t1_fraction:
             t = torch.where(torch.rand(b, generator=generator) < t1_fraction, torch.ones(b), t)

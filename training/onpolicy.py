@@ -48,13 +48,11 @@ def rollout(model, cond: torch.Tensor, x1: torch.Tensor, k: int, steps: int):
     return x.float(), sched[k].expand(b).clone(), None if x0_prev is None else x0_prev.float()
 
 
-def belief_targets(cond: torch.Tensor, belief: torch.Tensor | None, right: float = 0.0) -> torch.Tensor:
+def belief_targets(cond: torch.Tensor, belief: torch.Tensor | None) -> torch.Tensor:
     """(B, 1, H, W) in {-1, 1}: per maze of cond (walls, start, goal), the
     shortest route that best agrees with ``belief`` ((B, 1, H, W) plan
-    estimates; None = A*'s own tie-break), leaning ``right`` (δ; see
-    ``genplanner.astar.belief_costs``) to routes further right.  ValueError for a
-    row with no route."""
-    return canonical_paths(cond, belief, right)
+    estimates; None = A*'s own tie-break).  ValueError for a row with no route."""
+    return canonical_paths(cond, belief)
 
 
 def velocity_target(x_t: torch.Tensor, x0_star: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
@@ -66,10 +64,11 @@ def velocity_target(x_t: torch.Tensor, x0_star: torch.Tensor, t: torch.Tensor) -
 
 
 LOSSES = ("velocity", "x0")
+STEPS = 10  # the Euler run the states come from: the served default (every on-policy run used it)
 
 
 def onpolicy_loss(model, rollout_model, cond: torch.Tensor, generator: torch.Generator,
-                  steps: int = 10, k: int | None = None, self_cond: bool | None = None,
+                  steps: int = STEPS, k: int | None = None, self_cond: bool | None = None,
                   space: str = "velocity") -> torch.Tensor:
     """The flow loss on the sampler's own states (module docstring).  cond:
     (B, 3, H, W) mazes; ``rollout_model`` runs the steps without gradient (the
@@ -99,4 +98,4 @@ def onpolicy_loss(model, rollout_model, cond: torch.Tensor, generator: torch.Gen
     return F.mse_loss(pred, velocity_target(x_t, x0_star, t))
 
 
-__all__ = ["LOSSES", "rollout", "belief_targets", "velocity_target", "onpolicy_loss"]
+__all__ = ["LOSSES", "STEPS", "rollout", "belief_targets", "velocity_target", "onpolicy_loss"]

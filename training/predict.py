@@ -31,17 +31,12 @@ def _device(model) -> torch.device:
 
 @torch.inference_mode()
 def predict(kind: str, model, arrays, n: int | None = None, steps: int = 10, seed: int = 0,
-            batch_size: int = 100, return_trajectory: bool = False, temperature: float = 1.0):
-    """Raw final outputs (N, H, W) for the first n mazes (and x̂_0 trajectories).
-    temperature: the starting noise is drawn as temperature·ε (1: the protocol's;
-    a probe of ``scripts/plan_probes.py``)."""
+            batch_size: int = 100, return_trajectory: bool = False):
+    """Raw final outputs (N, H, W) for the first n mazes (and x̂_0 trajectories)."""
     if n is not None and n < 1:
         raise ValueError(f"n (the number of mazes to plan) must be >= 1 or None for all, got {n}")
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-    if isinstance(temperature, bool) or not isinstance(temperature, (int, float)) \
-            or not np.isfinite(temperature) or temperature <= 0:
-        raise ValueError(f"temperature must be a finite number > 0, got {temperature!r}")
     n = len(arrays["walls"]) if n is None else min(n, len(arrays["walls"]))
     if n == 0:
         raise ValueError("no mazes to plan: the split is empty")
@@ -51,7 +46,7 @@ def predict(kind: str, model, arrays, n: int | None = None, steps: int = 10, see
     for i in range(0, n, batch_size):
         cond = conditions(arrays, slice(i, min(n, i + batch_size))).to(device)
         b, _, h, w = cond.shape
-        x1 = initial_noise(b, h, w, g).to(device) * temperature
+        x1 = initial_noise(b, h, w, g).to(device)
         x, traj = sample(kind, model, cond, steps, g, x=x1, return_trajectory=return_trajectory)
         outs.append(x[:, 0].float().cpu().numpy())
         if return_trajectory:

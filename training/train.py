@@ -9,7 +9,7 @@ so ``torch.load(weights_only=True)`` reads it).
 
 Warm restart: when no training checkpoint exists, ``--resume`` falls back to the
 exported model in ``model_store/`` (its EMA weights and card), with a fresh
-optimizer — how a later session continues a committed model.
+optimizer — how a later run continues a committed model.
 """
 from __future__ import annotations
 
@@ -27,7 +27,6 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel as DDP
 
 from genplanner import exported
-from genplanner.astar import check_tie_weight
 from genplanner.metrics import summarize
 from genplanner.nn.grow import SELF_COND_STEM, load_grown
 from genplanner.nn.unet import UNet, UNetConfig, check_size
@@ -35,12 +34,10 @@ from genplanner.symmetry import dihedral
 
 from .augment import canonical_paths
 from .data import DataConfig, ensure_dataset
-from .distill import load_targets
 from .objectives import DIFF_WEIGHTINGS, KINDS, loss_fn
 from .onestep import LOSSES as ONESTEP_LOSSES, check_weight, onestep_loss
 from .onpolicy import LOSSES as ONPOLICY_LOSSES, onpolicy_loss
 from .predict import conditions, predict, score, targets
-from .reflow import load_couplings
 
 
 @dataclass(frozen=True)
@@ -59,22 +56,13 @@ class TrainConfig:
     relabel: bool = False  # with augment: the transformed mazes' own A* paths as targets (training.augment)
     precision: str = "auto"  # fp32 | bf16 | auto (bf16 on CUDA or AMX CPUs)
     diff_weighting: str = "uniform"  # diff only: per-step ε-loss weights (training.objectives.diff_weight)
-    couplings: str = ""  # flow only: a reflow couplings .npz (training.reflow); "" = independent noise
-    couplings_teacher: str = ""  # the sha256 of the teacher those couplings must come from ("" = any)
     t1_fraction: float = 0.0  # flow only: share of rows trained at t = 1 (the 1-step sampler's call)
     length_power: float = 0.0  # draw train mazes with probability ∝ (A* path length)^p; 0 = uniform (the paper's)
     onpolicy_fraction: float = 0.0  # flow only: share of each batch trained on the sampler's own states (training.onpolicy)
-    onpolicy_steps: int = 10  # the Euler run those states come from
     onpolicy_loss: str = "velocity"  # velocity | x0: the space of the on-policy rows' MSE (training.onpolicy)
     onestep_fraction: float = 0.0  # flow only: share of rows at t = 1 toward the route the net's own estimate favours (training.onestep)
     onestep_loss: str = "mse"  # mse | hinge: the one-step rows' loss (training.onestep)
-    onestep_targets: str = ""  # a training.distill targets .npz: fixed routes per maze for every row; "" = each row's own
-    onestep_targets_teacher: str = ""  # the sha256 of the teacher those targets must come from ("" = any)
-    onestep_lean: int = 1  # noises whose mean x̂_0 chooses the one-step rows' route (training.onestep); 1 = the row's own
     onestep_fail_weight: float = 1.0  # weight of a one-step row whose own plan is not single-path (training.onestep)
-    onestep_tie_noise: float = 0.0  # δ: the one-step rows' route is chosen from x̂_0 + δ x_1 (training.onestep); 0 = x̂_0
-    onestep_tie_right: float = 0.0  # δ: the one-step rows' route leans δ per column to the right (training.onestep)
-    onestep_cell_weight: float = 1.0  # weight of a one-step cell whose sign disagrees with its target (training.onestep)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -86,53 +74,57 @@ class TrainConfig:
             raise ValueError(f"diff weighting must be one of {DIFF_WEIGHTINGS}, got {self.diff_weighting!r}")
         if self.diff_weighting != "uniform" and self.kind != "diff":
             raise ValueError("a diff weighting other than uniform is for --model diff only")
-        if (self.couplings or self.t1_fraction) and self.kind != "flow":
-            raise ValueError("couplings and t1_fraction are for --model flow only")
-        if self.couplings and self.relabel:
-            raise ValueError("relabel replaces the targets with A* paths; reflow couplings bring their own")
+        if self.t1_fraction and self.kind != "flow":
+            raise ValueError("t1_fraction is for --model flow only")
         if not 0.0 <= self.t1_fraction <= 1.0:
             raise ValueError(f"t1_fraction must be in [0, 1], got {self.t1_fraction}")
         if not 0.0 <= self.length_power <= 4.0:
             raise ValueError(f"length_power must be in [0, 4], got {self.length_power}")
-        if self.length_power and self.couplings:
-            raise ValueError("length_power draws from the Table 1 train split; reflow couplings are another set")
         if not 0.0 <= self.onpolicy_fraction <= 1.0:
             raise ValueError(f"onpolicy_fraction must be in [0, 1], got {self.onpolicy_fraction}")
-        if self.onpolicy_fraction and (self.kind != "flow" or self.couplings):
-            raise ValueError("on-policy rows are for --model flow without reflow couplings")
+        if self.onpolicy_fraction and self.kind != "flow":
+            raise ValueError("on-policy rows are for --model flow only")
         if not 0.0 <= self.onestep_fraction <= 1.0:
             raise ValueError(f"onestep_fraction must be in [0, 1], got {self.onestep_fraction}")
-        if self.onestep_fraction and (self.kind != "flow" or self.couplings):
-            raise ValueError("one-step rows are for --model flow without reflow couplings")
+        if self.onestep_fraction and self.kind != "flow":
+            raise ValueError("one-step rows are for --model flow only")
         if self.onpolicy_fraction + self.onestep_fraction > 1.0:
             raise ValueError("onpolicy_fraction + onestep_fraction must be at most 1, got "
                              f"{self.onpolicy_fraction} + {self.onestep_fraction}")
         if self.onestep_loss not in ONESTEP_LOSSES:
             raise ValueError(f"onestep_loss must be one of {ONESTEP_LOSSES}, got {self.onestep_loss!r}")
-        if self.onestep_targets and not self.onestep_fraction:
-            raise ValueError("onestep_targets are the one-step rows' targets: they need onestep_fraction > 0")
-        if self.onestep_targets and (self.relabel or self.couplings):
-            raise ValueError("onestep_targets bring their own routes: not with relabel or couplings")
-        if isinstance(self.onestep_lean, bool) or not isinstance(self.onestep_lean, int) or self.onestep_lean < 1:
-            raise ValueError(f"onestep_lean must be an integer >= 1, got {self.onestep_lean!r}")
-        if self.onestep_lean > 1 and (not self.onestep_fraction or self.onestep_targets):
-            raise ValueError("onestep_lean chooses the one-step rows' own routes: it needs onestep_fraction > 0 "
-                             "and no onestep_targets")
-        for name in ("onestep_fail_weight", "onestep_cell_weight"):
-            check_weight(getattr(self, name), name)
-            if getattr(self, name) != 1 and not self.onestep_fraction:
-                raise ValueError(f"{name} weights the one-step rows: it needs onestep_fraction > 0")
-        for name in ("onestep_tie_noise", "onestep_tie_right"):
-            check_tie_weight(getattr(self, name), name)
-            if getattr(self, name) and (not self.onestep_fraction or self.onestep_targets):
-                raise ValueError(f"{name} breaks ties of the one-step rows' own routes: it needs "
-                                 "onestep_fraction > 0 and no onestep_targets")
+        check_weight(self.onestep_fail_weight, "onestep_fail_weight")
+        if self.onestep_fail_weight != 1 and not self.onestep_fraction:
+            raise ValueError("onestep_fail_weight weights the one-step rows: it needs onestep_fraction > 0")
         if self.onestep_loss != "mse" and not self.onestep_fraction:
             raise ValueError("onestep_loss is the loss of the one-step rows: it needs onestep_fraction > 0")
         if self.onpolicy_loss not in ONPOLICY_LOSSES:
             raise ValueError(f"onpolicy_loss must be one of {ONPOLICY_LOSSES}, got {self.onpolicy_loss!r}")
-        if not 1 <= self.onpolicy_steps <= 1000:
-            raise ValueError(f"onpolicy_steps must be in 1..1000, got {self.onpolicy_steps}")
+
+    @staticmethod
+    def from_dict(d: dict) -> "TrainConfig":
+        """The config a checkpoint or card saved.  A field this code no longer
+        has (``REMOVED``) is dropped when it holds its old default, so older
+        files still load; any other value is refused, since this code cannot
+        train what it meant."""
+        d = dict(d)
+        for key, default in REMOVED.items():
+            value = d.pop(key, default)
+            if value != default:
+                raise ValueError(f"train config {key} = {value!r}: that lever was removed from the code "
+                                 f"(only its old default {default!r} still loads; docs/experiments/ records it)")
+        return TrainConfig(**d)
+
+
+# Fields removed from TrainConfig, with the default each had: levers measured
+# and refused (reflow couplings, fixed one-step targets, a lean over noises,
+# tie-breaks by noise or to the right, wrong-sign cell weights), and the
+# on-policy rollout length, which every run left at 10 (training.onpolicy.STEPS).
+REMOVED = {
+    "couplings": "", "couplings_teacher": "", "onestep_targets": "", "onestep_targets_teacher": "",
+    "onestep_lean": 1, "onestep_tie_noise": 0.0, "onestep_tie_right": 0.0, "onestep_cell_weight": 1.0,
+    "onpolicy_steps": 10,
+}
 
 
 @dataclass(frozen=True)
@@ -144,7 +136,7 @@ class RunConfig:
     @staticmethod
     def from_dict(d: dict) -> "RunConfig":
         return RunConfig(DataConfig.from_dict(d["data"]), UNetConfig.from_dict(d["model"]),
-                         TrainConfig(**d["train"]))
+                         TrainConfig.from_dict(d["train"]))
 
 
 def model_name(kind: str, size: int, conditioning: str = "all", self_cond: bool = False) -> str:
@@ -305,40 +297,6 @@ def resumed_model_shape(ckpt: Path, store_file: Path | None = None) -> dict:
     return {k: tuple(cfg[k]) if isinstance(cfg[k], list) else cfg[k] for k in SHAPE_FIELDS if k in cfg}
 
 
-def _check_source(path: str, meta: dict, data_cfg: DataConfig, teacher_sha256: str) -> None:
-    """ValueError unless a teacher-made file (reflow couplings, one-step targets)
-    was made on this run's dataset and, when the run names one, by its teacher."""
-    if "data" not in meta or DataConfig.from_dict(meta["data"]) != data_cfg:
-        raise ValueError(f"{path} was made on another dataset ({meta.get('data')}) than this run's")
-    if teacher_sha256 and meta["teacher_sha256"] != teacher_sha256:
-        raise ValueError(f"{path} comes from teacher {meta['teacher_sha256'][:12]}, "
-                         f"not the run's {teacher_sha256[:12]}: regenerate it with that teacher")
-
-
-def coupled_batches(tc: TrainConfig, data_cfg: DataConfig, tr: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(x0, x1, cond) tensors of a reflow couplings file, checked against the
-    run: made on this run's train split, by the teacher it names."""
-    pairs, meta = load_couplings(Path(tc.couplings))
-    _check_source(tc.couplings, meta, data_cfg, tc.couplings_teacher)
-    idx = pairs["maze_index"]
-    if len(idx) == 0 or idx.min() < 0 or idx.max() >= len(tr["walls"]):
-        raise ValueError(f"{tc.couplings}: maze indices outside the train split (or no pairs)")
-    x0 = torch.from_numpy(pairs["x0"][:, None].astype(np.float32))
-    x1 = torch.from_numpy(pairs["x1"][:, None].astype(np.float32))
-    return x0, x1, conditions(tr, idx)
-
-
-def distilled_batches(tc: TrainConfig, data_cfg: DataConfig, tr: dict) -> tuple[torch.Tensor, torch.Tensor, np.ndarray]:
-    """(x0, cond, maze indices) of a one-step targets file (training.distill),
-    checked against the run: made on this run's train split, by the teacher it names."""
-    fixed, meta = load_targets(Path(tc.onestep_targets))
-    _check_source(tc.onestep_targets, meta, data_cfg, tc.onestep_targets_teacher)
-    idx = fixed["maze_index"].astype(np.int64)
-    if idx.min() < 0 or idx.max() >= len(tr["walls"]) or fixed["x0"].shape[1:] != tr["walls"].shape[1:]:
-        raise ValueError(f"{tc.onestep_targets}: maze indices or grid size outside the train split")
-    return torch.from_numpy(fixed["x0"][:, None].astype(np.float32)), conditions(tr, idx), idx
-
-
 def _ddp_setup() -> tuple[int, int]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -379,16 +337,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
     if rank != 0:
         data = ensure_dataset(run.data, data_dir)
     tr, ev = data["train"], data["eval"]
-    x1_all = None
-    lengths = tr["length"]
-    fixed_targets = bool(tc.onestep_targets)
-    if tc.couplings:
-        x0_all, x1_all, cond_all = coupled_batches(tc, run.data, tr)
-    elif fixed_targets:  # only the mazes the file has a route for; that route is every row's target
-        x0_all, cond_all, idx = distilled_batches(tc, run.data, tr)
-        lengths = lengths[idx]
-    else:
-        x0_all, cond_all = targets(tr, slice(None)), conditions(tr, slice(None))
+    x0_all, cond_all = targets(tr, slice(None)), conditions(tr, slice(None))
 
     with torch.random.fork_rng(devices=[]):
         # initial weights from the run's seed: the same config gives the same run,
@@ -409,7 +358,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         opt.load_state_dict(sd["opt"])
         st.step, st.train_seconds, st.history = sd["step"], sd["train_seconds"], sd["history"]
         st.cpu_seconds = prior_cpu_seconds(sd)
-        warmup_from = resume_warmup_from(tc, TrainConfig(**sd["config"]["train"]), st.step) or sd.get("warmup_from", 0)
+        warmup_from = resume_warmup_from(tc, TrainConfig.from_dict(sd["config"]["train"]), st.step) or sd.get("warmup_from", 0)
         if rank == 0 and warmup_from and warmup_from == st.step:
             print(f"resumed at step {st.step} with a higher lr than the run left off with: warming up again")
     elif resume and store_file is not None and store_file.exists():
@@ -461,45 +410,35 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
     seconds_at_start = st.train_seconds
     c0, cpu_at_start = time.process_time(), st.cpu_seconds
     n = len(x0_all)
-    weights = length_weights(lengths, tc.length_power)
+    weights = length_weights(tr["length"], tc.length_power)
     done = False
     while st.step < tc.steps and not done:
         g = step_generator(tc.seed, st.step, rank)
         idx = batch_indices(g, n, tc.batch_size, weights)
         x0, cond = x0_all[idx], cond_all[idx]
-        x1 = None if x1_all is None else x1_all[idx]
         if tc.augment:
             k = int(torch.randint(0, 8, (1,), generator=g))
             x0, cond = dihedral(x0, k), dihedral(cond, k)
-            x1 = None if x1 is None else dihedral(x1, k)
             if tc.relabel and k:
                 x0 = canonical_paths(cond)
         x0 = x0.to(device).contiguous(memory_format=torch.channels_last)
         cond = cond.to(device).contiguous(memory_format=torch.channels_last)
-        if x1 is not None:
-            x1 = x1.to(device).contiguous(memory_format=torch.channels_last)
         lr = lr_at(tc, st.step, warmup_from)
         for group in opt.param_groups:
             group["lr"] = lr
         m = onpolicy_rows(tc, len(x0))
         o = m + onestep_rows(tc, len(x0))
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
-            loss = loss_fn(tc.kind, net, x0[o:], cond[o:], g, tc.diff_weighting,
-                           x1=None if x1 is None else x1[o:], t1_fraction=tc.t1_fraction,
+            loss = loss_fn(tc.kind, net, x0[o:], cond[o:], g, tc.diff_weighting, t1_fraction=tc.t1_fraction,
                            self_cond=run.model.self_cond) if o < len(x0) else 0.0
             if o:  # the batch's mean over its plain, on-policy and one-step rows
                 total = loss * (len(x0) - o)
                 if m:
-                    total = total + onpolicy_loss(net, model, cond[:m], g, steps=tc.onpolicy_steps,
-                                                  self_cond=run.model.self_cond, space=tc.onpolicy_loss) * m
+                    total = total + onpolicy_loss(net, model, cond[:m], g, self_cond=run.model.self_cond,
+                                                  space=tc.onpolicy_loss) * m
                 if o > m:
                     total = total + onestep_loss(net, cond[m:o], g, self_cond=run.model.self_cond,
-                                                  loss=tc.onestep_loss, lean=tc.onestep_lean,
-                                                  fail_weight=tc.onestep_fail_weight,
-                                                  tie_noise=tc.onestep_tie_noise,
-                                                  tie_right=tc.onestep_tie_right,
-                                                  cell_weight=tc.onestep_cell_weight,
-                                                  target=x0[m:o] if fixed_targets else None) * (o - m)
+                                                  loss=tc.onestep_loss, fail_weight=tc.onestep_fail_weight) * (o - m)
                 loss = total / len(x0)
         opt.zero_grad(set_to_none=True)
         loss.backward()

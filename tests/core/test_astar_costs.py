@@ -74,8 +74,7 @@ def test_belief_costs_keep_routes_shortest(case, data):
     blocked, start, goal, _ = case
     h, w = blocked.shape
     belief = np.array(data.draw(st.lists(st.floats(-3, 3), min_size=h * w, max_size=h * w))).reshape(h, w)
-    right = data.draw(st.sampled_from([0.0, 0.3, 1.0]))
-    route = astar(blocked, start, goal, belief_costs(belief, right))
+    route = astar(blocked, start, goal, belief_costs(belief))
     moves = bfs_length(blocked, start, goal)
     assert (route is None) == (moves is None)
     if route is not None:
@@ -92,25 +91,6 @@ def test_belief_picks_the_favoured_one_of_two_shortest_routes():
         assert astar(blocked, (0, 0), (2, 2), belief_costs(belief)) == wanted
     # a belief that favours nothing leaves A*'s own tie-break
     assert astar(blocked, (0, 0), (2, 2), belief_costs(-np.ones((3, 3)))) == default
-
-
-def test_a_right_lean_takes_the_right_of_two_even_routes_and_only_breaks_ties():
-    blocked = np.zeros((3, 3), bool)
-    left = [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)]  # down the left column, then along the bottom
-    right = [(0, 0), (0, 1), (0, 2), (1, 2), (2, 2)]  # along the top, then down the right column
-    even = np.where(route_mask(left, (3, 3)) | route_mask(right, (3, 3)), 0.0, -1.0)
-    assert astar(blocked, (0, 0), (2, 2), belief_costs(even)) == left  # A*'s own tie-break
-    for delta in (0.01, 0.1, 1):
-        assert astar(blocked, (0, 0), (2, 2), belief_costs(even, delta)) == right
-    # a clear belief in the left route (+0.5 against -0.5 on 3 cells) outweighs a lean of 0.1 per column
-    clear = np.where(route_mask(left, (3, 3)), 0.5, np.where(route_mask(right, (3, 3)), -0.5, -1.0))
-    assert astar(blocked, (0, 0), (2, 2), belief_costs(clear, 0.1)) == left
-    # no lean is the old costs exactly
-    b = np.random.default_rng(0).uniform(-1, 1, (5, 7))
-    assert np.array_equal(belief_costs(b, 0.0), 1.0 + (1.0 - (b + 1) / 2) / (b.size + 1))
-    for bad in (-0.1, 1.5, True, "0.1", float("nan")):
-        with pytest.raises(ValueError, match="right"):
-            belief_costs(b, bad)
 
 
 def test_belief_never_buys_a_longer_route():
@@ -131,6 +111,8 @@ def test_bad_costs_are_refused(bad):
 def test_belief_costs_shape_and_range():
     with pytest.raises(ValueError):
         belief_costs(np.zeros(4))
+    b = np.random.default_rng(0).uniform(-1, 1, (5, 7))
+    assert np.array_equal(belief_costs(b), 1.0 + (1.0 - (b + 1) / 2) / (b.size + 1))
     c = belief_costs(np.array([[1.0, -1.0], [np.nan, 0.0]]))
     assert c[0, 0] == 1.0 and c[0, 1] == pytest.approx(1 + 1 / 5) and c[1, 0] == c[0, 1]
     assert (c >= 1).all() and (c - 1).sum() < 1

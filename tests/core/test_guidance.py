@@ -99,6 +99,18 @@ def test_a_card_without_a_weight_is_refused(tmp_path):
         load_planner(pt, card)
 
 
+@pytest.mark.parametrize("extra, match", [({"sampler": "heun"}, "sampled with euler"),
+                                           ({"time_shift": 1.5}, "time_shift"),
+                                           ({"kind": "gan"}, "kind")])
+def test_a_card_asking_for_a_removed_or_unknown_sampler_is_refused(tmp_path, extra, match):
+    pt = _store(tmp_path)
+    card = json.loads(pt.with_suffix(".json").read_text())
+    for same in ({"sampler": "euler"}, {"time_shift": 1.0}):  # the defaults, spelled out, still load
+        load_planner(pt, {**card, **same})
+    with pytest.raises(RuntimeError, match=match):
+        load_planner(pt, {**card, **extra})
+
+
 class Refuses(nn.Module):
     """A guide that must not be called."""
 

@@ -44,6 +44,9 @@ def test_card_matches_the_model(name, registry):
     if card.get("one_step"):  # a one-step student (training.onestep): KIND-SIZE-1step, one step only
         assert suffix == "1step" and card["conditioning"] == "all" and not m.is_default
         assert card["default_steps"] == card["max_steps"] == m.max_steps == 1 and card["eval"]["steps"] == 1
+    elif suffix == "mix":  # a planner of the maze families' mixture (training.family_data)
+        assert card["config"]["data"]["family"] == "mix" and card["conditioning"] == "all"
+        assert m.general and m.is_default == (card.get("default", True) is not False)
     else:
         assert card["conditioning"] == (suffix or "all")
     assert (STORE / f"{name}.pt").stat().st_size < 50 * 2**20
@@ -80,7 +83,7 @@ def test_a_committed_guide_is_a_weaker_net_of_the_same_model(name, registry):
 def test_the_committed_flow_8_plans_table1_mazes(registry, tmp_path):
     """A check of the weights, not a quality measurement: on the first 20 Table-1
     eval mazes, best-of-8 from the committed flow-8 finds a valid plan for most
-    (it measured 89% over 300 mazes with the first session's model)."""
+    (it measured 89% over 300 mazes with the first committed model, ac7fa2b)."""
     from training.data import ensure_dataset, table1_config
     from training.predict import conditions
 

@@ -88,7 +88,7 @@ def test_the_average_is_equivariant_to_its_group_and_k1_is_the_net(k):
 def test_the_script_runs_on_a_committed_model():
     out = subprocess.run([sys.executable, "scripts/plan_probes.py", "model_store/flow-8.pt", "--seed", "1",
                           "--limit", "20", "--steps", "2", "--shifts", "0", "5", "--symmetries", "1", "2",
-                          "--temperatures", "1", "0.5", "--causes"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+                          "--causes"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     lines = out.splitlines()
     assert lines[0] == "model_store/flow-8.pt: 20 mazes, seed 1, 2 steps"
     assert lines[1].startswith("shift +0.00: validity") and lines[2].startswith("shift +5.00: validity")
@@ -96,5 +96,4 @@ def test_the_script_runs_on_a_committed_model():
     assert validity[1] < validity[0]  # far above every cell, only start and goal are left
     assert lines[3].startswith("symmetries 1: ") and lines[3][len("symmetries 1"):] == lines[1][len("shift +0.00"):]
     assert lines[4].startswith("symmetries 2: validity")
-    assert lines[5].startswith("temperature 1: ") and lines[5][len("temperature 1"):] == lines[1][len("shift +0.00"):]
-    assert lines[6].startswith("temperature 0.5: validity") and lines[7].startswith("valid ")
+    assert lines[5].startswith("valid ")

@@ -92,6 +92,21 @@ async def test_multipart_png_with_form_options_and_trajectory(store):
     assert body["path_mask"][0][0] == "S"
 
 
+async def test_candidates_on_request_in_the_input_form(store):
+    walls = {"walls": [[0, 0, 0, 1], [0, 1, 0, 0], [0, 0, 1, 0]], "start": [0, 0], "goal": [2, 3]}
+    async with running(store) as (app, client):
+        plain = (await client.post("/plan", json=plan_json(seed=4, samples=3))).json()
+        body = (await client.post("/plan", json=plan_json(seed=4, samples=3, return_candidates=True))).json()
+        matrix = (await client.post("/plan", json={"maze": walls, "samples": 2, "return_candidates": True})).json()
+    assert plain["candidates"] is None and plain["chosen"] == body["chosen"]
+    cands = body["candidates"]
+    assert len(cands) == 3 and sum(c["validity"] for c in cands) == body["valid_samples"]
+    best = cands[body["chosen"]]
+    assert best["path_mask"] == body["path_mask"] == plain["path_mask"]
+    assert {k: best[k] for k in best if k != "path_mask"} == {k: body[k] for k in best if k != "path_mask"}
+    assert [np.array(c["path_mask"]).shape for c in matrix["candidates"]] == [(3, 4), (3, 4)]  # 0/1 matrices
+
+
 async def test_rectangular_maze_uses_the_smallest_fitting_model(store):
     rows = ["S" + "." * 10, "." * 10 + "G"]
     async with running(store) as (app, client):

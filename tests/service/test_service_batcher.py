@@ -11,7 +11,7 @@ import torch
 from svc_helpers import Gate, tiny_unet
 
 from genplanner import codec
-from genplanner.samplers import initial_noise, sample, schedule_for
+from genplanner.samplers import initial_noise, sample
 from genplanner.symmetry import dihedral
 from service.batcher import Batcher, DeadlineExceeded, Overloaded, ShuttingDown
 from service.registry import LoadedModel
@@ -285,32 +285,3 @@ def test_a_guide_with_min_steps_guides_only_the_long_runs_of_a_shared_batch():
     assert_same_answer(res_a.outputs, solo("flow", good, cond_a, xa, 4))  # too short: the planner alone
     assert_same_answer(res_b.outputs, solo("flow", guided, cond_b, xb, 6))
     assert not np.allclose(solo("flow", guided, cond_b, xb, 6), solo("flow", good, cond_b, xb, 6), atol=1e-3)
-
-
-def test_a_time_shifted_model_is_stepped_on_its_own_times():
-    """A flow model with a time shift (its card's, genplanner.guidance.load_planner)
-    is batched on the shifted schedule: rows that join at different steps give
-    the answer of the whole shifted sampler alone, and every call's t is a
-    shifted time."""
-    net = tiny_unet("flow", seed=7)
-    gate = Gate(net)
-    gate.time_shift = 1.5
-    ref = lambda x, t, c: net(x, t, c)  # noqa: E731 - the same net, sampled on its own
-    ref.time_shift = 1.5
-    b = make()
-    b.start()
-    cond_a, cond_b = cond_of(MAZES[0]), cond_of(MAZES[1])
-    xa, xb = noise(1, seed=3), noise(2, seed=4)
-    job_b = b.submit(loaded("flow", gate), cond_b, xb, steps=5)
-    gate.release(1)
-    gate.wait_until(lambda g: len(g.calls) == 1 and g.waiting == 1)
-    job_a = b.submit(loaded("flow", gate), cond_a, xa, steps=3)
-    gate.open()
-    res_a, res_b = job_a.future.result(timeout=20), job_b.future.result(timeout=20)
-    b.close()
-    shifted = {round(v, 6) for steps in (3, 5) for v in schedule_for("flow", ref, steps)[:-1].tolist()}
-    assert {round(v, 6) for call in gate.calls for v in call.tolist()} <= shifted
-    uniform = {0.8, 0.6, 0.4, 0.2, 0.666667, 0.333333}  # the inner times of plain 5- and 3-step runs
-    assert not uniform & {round(v, 6) for call in gate.calls for v in call.tolist()}
-    assert_same_answer(res_a.outputs, solo("flow", ref, cond_a, xa, 3))
-    assert_same_answer(res_b.outputs, solo("flow", ref, cond_b, xb, 5))

@@ -9,7 +9,7 @@ from svc_helpers import tiny_unet, write_model
 
 from genplanner import codec, exported
 from genplanner.astar import astar, route_mask
-from genplanner.metrics import evaluate_plan
+from genplanner.metrics import evaluate_plan, path_cells
 from genplanner.symmetry import dihedral
 from service.batcher import Batcher, JobResult
 from service.errors import ServiceError
@@ -160,6 +160,23 @@ def test_best_of_k_prefers_valid_then_single_path_then_short(store, planner_for)
     assert plan.valid_samples == 3
     assert plan.metrics.single_path and plan.metrics.path_length == 5
     assert plan.metrics == evaluate_plan(maze, clean[:3, :4])
+    assert plan.chosen == 3 and plan.candidates is None  # candidates only when asked
+
+
+def test_every_candidate_comes_back_scored_when_asked(store, planner_for):
+    p = planner_for(store)
+    maze = codec.parse_grid(["S...", "....", "...G"])
+    job = p.prepare(maze, samples=3, return_candidates=True)
+    outputs = -np.ones((3, 8, 8), dtype=np.float32)
+    outputs[1, :3, :4] = 1  # every cell: valid, branching
+    outputs[2, 0, :4] = outputs[2, :3, 3] = 1  # one clean path
+    turned = np.stack([dihedral(torch.from_numpy(o), k).numpy() for k, o in enumerate(outputs)])
+    plan = p.select(job, JobResult(turned, None, 0.0, 0.0))
+    assert plan.chosen == 2 and len(plan.candidates) == 3
+    for cand, out in zip(plan.candidates, outputs):
+        assert np.array_equal(cand.mask, path_cells(maze, out[:3, :4]))
+        assert cand.metrics == evaluate_plan(maze, out[:3, :4])
+    assert np.array_equal(plan.candidates[plan.chosen].mask, plan.mask)
 
 
 async def test_same_seed_same_answer_and_seeds_differ(store, planner_for):

@@ -184,5 +184,5 @@ def test_results_tables_flag_a_model_trained_beyond_table1():
     trained = lambda **train: dict(card(table1_config(16)), config=dict(card(table1_config(16))["config"],  # noqa: E731
                                                                      train=train))
     assert train_data_note(trained(t1_fraction=0.5)) == " (50% of rows at t=1)"
-    assert train_data_note(trained(couplings="c.npz", t1_fraction=0.25)) == " (reflow couplings; 25% of rows at t=1)"
-    assert train_data_note(trained(couplings="", t1_fraction=0.0)) == ""
+    assert train_data_note(trained(t1_fraction=0.25, length_power=1.0)) == " (25% of rows at t=1; mazes drawn ∝ path length^1)"
+    assert train_data_note(trained(t1_fraction=0.0)) == ""

@@ -94,7 +94,7 @@ def test_export_float32_storage_keeps_the_exact_weights(tmp_path, data_dir):
 
 @pytest.mark.parametrize("how", ["resume", "init"])
 def test_training_restarts_from_an_exported_model(how, tmp_path, data_dir):
-    """A later session continues a committed model: --resume with no runs/ checkpoint
+    """A later run continues a committed model: --resume with no runs/ checkpoint
     (warm restart from model_store/) and --init from an exported file both load its weights."""
     run = tiny_run("flow", steps=3)
     train(run, tmp_path / "run", data_dir, progress=False)

@@ -40,11 +40,6 @@ def test_power_out_of_range_is_refused(bad):
         TrainConfig(kind="flow", length_power=bad)
 
 
-def test_power_with_reflow_couplings_is_refused():
-    with pytest.raises(ValueError, match="length_power"):
-        TrainConfig(kind="flow", length_power=1.0, couplings="pairs.npz", augment=True)
-
-
 def test_a_weighted_run_trains_records_the_power_and_differs_from_uniform(tmp_path):
     data_dir = tmp_path / "data"
     ensure_dataset(TINY_DATA, data_dir, workers=1)

@@ -96,7 +96,6 @@ def test_config_checks_and_rows():
     assert onestep_rows(TrainConfig(kind="flow"), 32) == 0
     assert onestep_rows(TrainConfig(kind="flow", onestep_fraction=1.0), 32) == 32
     for bad in (dict(kind="diff", onestep_fraction=0.5), dict(kind="flow", onestep_fraction=-0.1),
-                dict(kind="flow", onestep_fraction=0.5, couplings="x.npz"),
                 dict(kind="flow", onestep_fraction=0.6, onpolicy_fraction=0.5),
                 dict(kind="flow", onestep_loss="hinge"), dict(kind="flow", onestep_fraction=1.0, onestep_loss="l1")):
         with pytest.raises(ValueError):
@@ -114,7 +113,7 @@ def test_a_onestep_run_trains_records_itself_and_differs(tmp_path):
     assert any(not torch.equal(a[k], b[k]) for k in a)
     assert "one-step" in train_data_note({"config": {"data": saved["config"]["data"], "train": saved["config"]["train"]}})
     # all three kinds of rows in one batch, and every row one-step
-    mixed = train(tiny_run("flow", steps=2, onpolicy_fraction=0.5, onestep_fraction=0.25, onpolicy_steps=3),
+    mixed = train(tiny_run("flow", steps=2, onpolicy_fraction=0.5, onestep_fraction=0.25),
                   tmp_path / "mixed", data_dir, progress=False)
     allone = train(tiny_run("flow", steps=2, onestep_fraction=1.0), tmp_path / "all", data_dir, progress=False)
     hinge = train(tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge"), tmp_path / "hinge",
@@ -182,47 +181,6 @@ class NoiseFollowing(torch.nn.Module):
 
     def forward(self, x, t, cond):
         return x - (self.base + self.gain * x)
-
-
-def test_a_lean_over_antithetic_noises_teaches_the_route_of_the_mean_not_of_the_noise():
-    # a little nearer the top route on average, but the noise swings each row's own estimate
-    base = (0.55 * (_mask(ALONG_TOP) + 1) / 2 + 0.45 * (_mask(ALONG_BOTTOM) + 1) / 2) * 2 - 1
-    net = NoiseFollowing(base, 0.5)
-    own_top, lean_top = 0, 0
-    for seed in range(12):
-        x1 = torch.randn((1, 1, 4, 4), generator=torch.Generator().manual_seed(seed))
-        plan = base + 0.5 * x1
-        top = float(torch.nn.functional.mse_loss(plan, _mask(ALONG_TOP)))
-        own = float(onestep_loss(net, ROOM, torch.Generator().manual_seed(seed)))
-        lean = float(onestep_loss(net, ROOM, torch.Generator().manual_seed(seed), lean=2))
-        # the loss is always on the row's own estimate; only the route it is scored against changes
-        assert lean == pytest.approx(top, rel=1e-5)
-        own_top += own == pytest.approx(top, rel=1e-5)
-        lean_top += lean == pytest.approx(top, rel=1e-5)
-    assert lean_top == 12 and own_top < 12  # its own estimate picks another route for some noises
-
-
-def test_a_lean_of_more_noises_draws_fresh_pairs_and_bad_leans_are_refused():
-    net = NoiseFollowing(_mask(ALONG_TOP), 0.1)
-    for lean in (2, 3, 4):  # a clear lean: every mean picks the top route
-        loss = onestep_loss(net, ROOM, torch.Generator().manual_seed(1), lean=lean)
-        x1 = torch.randn((1, 1, 4, 4), generator=torch.Generator().manual_seed(1))
-        assert float(loss) == pytest.approx(float(torch.nn.functional.mse_loss(
-            _mask(ALONG_TOP) + 0.1 * x1, _mask(ALONG_TOP))), rel=1e-5)
-    g2, g3 = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
-    onestep_loss(net, ROOM, g2, lean=2)
-    onestep_loss(net, ROOM, g3, lean=3)
-    assert not torch.equal(torch.randn(3, generator=g2), torch.randn(3, generator=g3))  # 3: one fresh draw
-    for bad in (0, -1, True, 1.5):
-        with pytest.raises(ValueError, match="lean"):
-            onestep_loss(net, ROOM, torch.Generator(), lean=bad)
-    with pytest.raises(ValueError, match="fixed targets"):
-        onestep_loss(net, ROOM, torch.Generator(), lean=2, target=_mask(ALONG_TOP))
-    _refused_kept_and_noted("onestep_lean", 2, [dict(kind="flow", onestep_lean=2),
-                                                dict(kind="flow", onestep_fraction=1.0, onestep_lean=0),
-                                                dict(kind="flow", onestep_fraction=1.0, onestep_lean=2,
-                                                     onestep_targets="t.npz")],
-                            "mean x̂_0 of 2 noises", "noises")
 
 
 def _refused_kept_and_noted(field, good, bad_configs, in_note, not_in_plain_note):
@@ -312,123 +270,11 @@ def test_a_fail_weight_gives_no_gradient_through_the_weights_and_bad_weights_are
     _bad_weights_refused("fail_weight", "not single-path weighted ×3", "weighted")
 
 
-def test_a_fail_weight_and_tie_noise_run_saves_them_in_its_config(tmp_path):
+def test_a_fail_weight_run_saves_it_in_its_config(tmp_path):
     data_dir = tmp_path / "data"
     ensure_dataset(TINY_DATA, data_dir, workers=1)
-    run = tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge", onestep_fail_weight=4.0,
-                   onestep_tie_noise=0.2, onestep_tie_right=0.1)
+    run = tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge", onestep_fail_weight=4.0)
     st = train(run, tmp_path / "fw", data_dir, progress=False)
     assert st.step == 2
     saved = torch.load(tmp_path / "fw" / "last.pt", weights_only=False)
     assert saved["config"]["train"]["onestep_fail_weight"] == 4.0
-    assert saved["config"]["train"]["onestep_tie_noise"] == 0.2
-    assert saved["config"]["train"]["onestep_tie_right"] == 0.1
-
-
-# the cells of ROOM's top and bottom routes that the other route does not take
-TOP_ONLY = [c for c in ALONG_TOP if c not in ALONG_BOTTOM]
-BOTTOM_ONLY = [c for c in ALONG_BOTTOM if c not in ALONG_TOP]
-
-
-def test_tie_noise_gives_an_even_hedge_to_the_route_of_larger_noise():
-    # an exact hedge between the top and bottom routes (0 on each, +1 on start and goal)
-    plan = (_mask(ALONG_TOP) + _mask(ALONG_BOTTOM)) / 2
-    taught = []
-    for seed in range(12):
-        x1 = torch.randn((1, 1, 4, 4), generator=torch.Generator().manual_seed(seed))[0, 0]
-        top_wins = sum(float(x1[c]) for c in TOP_ONLY) > sum(float(x1[c]) for c in BOTTOM_ONLY)
-        # the taught route shows in the gradient: it pushes up exactly that route's own cells.
-        # (δ small enough that no route through the room's -1 cells can win: that takes a noise gap of 1 / δ)
-        for delta in (0.02, 0.1):
-            loss = onestep_loss(Fixed(plan), ROOM, torch.Generator().manual_seed(seed), loss="hinge",
-                                tie_noise=delta)
-            target = _mask(ALONG_TOP if top_wins else ALONG_BOTTOM)
-            assert float(loss) == pytest.approx(float(torch.relu(1 - target * plan).pow(2).mean()), rel=1e-6)
-            grad_plan = plan.clone().requires_grad_(True)
-            onestep_loss(Fixed(grad_plan), ROOM, torch.Generator().manual_seed(seed), loss="hinge",
-                         tie_noise=delta).backward()
-            pushed_up = {c for c in TOP_ONLY + BOTTOM_ONLY if float(grad_plan.grad[0, 0][c]) < 0}
-            assert pushed_up == set(TOP_ONLY if top_wins else BOTTOM_ONLY)
-        taught.append(top_wins)
-        # without tie noise the hedge goes to A*'s own tie-break, whatever the noise
-        plain = plan.clone().requires_grad_(True)
-        onestep_loss(Fixed(plain), ROOM, torch.Generator().manual_seed(seed), loss="hinge").backward()
-        assert {c for c in TOP_ONLY + BOTTOM_ONLY if float(plain.grad[0, 0][c]) < 0} == set(BOTTOM_ONLY)
-    assert 0 < sum(taught) < 12  # both routes are taught, as the noise has it
-
-
-def test_tie_noise_leaves_a_clear_lean_alone_and_bad_values_are_refused():
-    # a clear lean: the top route's own cells at +0.6, the bottom's at -0.6, the rest at -1
-    plan = torch.where(_mask(ALONG_TOP) > 0, torch.tensor(0.6), torch.where(_mask(ALONG_BOTTOM) > 0,
-                                                                        torch.tensor(-0.6), torch.tensor(-1.0)))
-    for seed in range(12):
-        loss = onestep_loss(Fixed(plan), ROOM, torch.Generator().manual_seed(seed), loss="mse", tie_noise=0.25)
-        assert float(loss) == pytest.approx(float(torch.nn.functional.mse_loss(plan, _mask(ALONG_TOP))), rel=1e-6)
-    for bad in (-0.1, 1.5, True, "0.1", float("nan")):
-        with pytest.raises(ValueError, match="tie_noise"):
-            onestep_loss(Fixed(plan), ROOM, torch.Generator(), tie_noise=bad)
-    with pytest.raises(ValueError, match="fixed targets"):
-        onestep_loss(Fixed(plan), ROOM, torch.Generator(), tie_noise=0.1, target=_mask(ALONG_TOP))
-    _refused_kept_and_noted("onestep_tie_noise", 0.1, [dict(kind="flow", onestep_tie_noise=0.1),
-                                                       dict(kind="flow", onestep_fraction=1.0, onestep_tie_noise=2.0),
-                                                       dict(kind="flow", onestep_fraction=1.0, onestep_tie_noise=0.1,
-                                                            onestep_targets="t.npz")],
-                            "ties broken by the noise (δ = 0.1)", "ties broken")
-
-
-def test_tie_right_teaches_the_right_route_of_an_even_hedge_for_every_noise():
-    plan = (_mask(ALONG_TOP) + _mask(ALONG_BOTTOM)) / 2  # ALONG_TOP runs down the right-hand column
-    for seed in range(6):
-        p = plan.clone().requires_grad_(True)
-        onestep_loss(Fixed(p), ROOM, torch.Generator().manual_seed(seed), loss="hinge", tie_right=0.1).backward()
-        assert {c for c in TOP_ONLY + BOTTOM_ONLY if float(p.grad[0, 0][c]) < 0} == set(TOP_ONLY)
-    # a clear lean to the bottom route is kept
-    lean = torch.where(_mask(ALONG_BOTTOM) > 0, torch.tensor(0.6), torch.where(_mask(ALONG_TOP) > 0,
-                                                                           torch.tensor(-0.6), torch.tensor(-1.0)))
-    loss = onestep_loss(Fixed(lean), ROOM, torch.Generator().manual_seed(0), loss="mse", tie_right=0.1)
-    assert float(loss) == pytest.approx(float(torch.nn.functional.mse_loss(lean, _mask(ALONG_BOTTOM))), rel=1e-6)
-    for bad in (-0.1, 1.5, True):
-        with pytest.raises(ValueError, match="tie_right"):
-            onestep_loss(Fixed(plan), ROOM, torch.Generator(), tie_right=bad)
-    with pytest.raises(ValueError, match="fixed targets"):
-        onestep_loss(Fixed(plan), ROOM, torch.Generator(), tie_right=0.1, target=_mask(ALONG_TOP))
-    _refused_kept_and_noted("onestep_tie_right", 0.1, [dict(kind="flow", onestep_tie_right=0.1),
-                                                       dict(kind="flow", onestep_fraction=1.0, onestep_tie_right=-1.0),
-                                                       dict(kind="flow", onestep_fraction=1.0, onestep_tie_right=0.1,
-                                                            onestep_targets="t.npz")],
-                            "ties leaning right (δ = 0.1 per column)", "leaning right")
-
-
-def test_a_cell_weight_weights_only_the_cells_of_the_wrong_sign():
-    cond, plans = _room_plans()
-    # the stub row: one wrong cell (the spur, +0.3 against -1: weaker than the route's +0.5, so the route
-    # stays the one along the top) and, at ±0.5 elsewhere, margin cells of the right sign
-    soft = plans.clone()
-    soft[1] = soft[1] * 0.5
-    soft[1, 0, 1, 2] = 0.3
-    plain, weighted = _plan_grads(soft, cond), _plan_grads(soft, cond, cell_weight=5)
-    wrong = torch.zeros_like(plain, dtype=torch.bool)
-    wrong[1, 0, 1, 2] = True
-    assert float(plain[1, 0, 1, 2]) > 0 and float(plain[1][~wrong[1]].abs().sum()) > 0
-    assert torch.allclose(weighted[wrong], plain[wrong] * 5)  # the spur counts five times
-    assert torch.allclose(weighted[~wrong], plain[~wrong])  # the margin cells as before
-    # a row whose plan is its route has no wrong cell: the weight changes nothing there
-    clean = torch.cat([_mask(ALONG_TOP), _mask(ALONG_BOTTOM)]) * 0.5
-    net = NoiseFollowing(clean, 0.0)
-    base = float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss="hinge"))
-    assert base > 0
-    assert float(onestep_loss(net, cond, torch.Generator().manual_seed(0), loss="hinge",
-                              cell_weight=7)) == pytest.approx(base)
-    # with a fail weight on top, both apply (mse: the stub row has only its one wrong cell)
-    both = float(onestep_loss(Fixed(plans), cond, torch.Generator().manual_seed(0), fail_weight=3, cell_weight=2))
-    assert both == pytest.approx(3 * (2 * 4 / 16) / (1 + 3))
-    _bad_weights_refused("cell_weight", "wrong sign weighted ×3", "sign")
-
-
-def test_a_cell_weight_run_saves_it_in_its_config(tmp_path):
-    data_dir = tmp_path / "data"
-    ensure_dataset(TINY_DATA, data_dir, workers=1)
-    run = tiny_run("flow", steps=2, onestep_fraction=1.0, onestep_loss="hinge", onestep_cell_weight=3.0)
-    assert train(run, tmp_path / "cw", data_dir, progress=False).step == 2
-    saved = torch.load(tmp_path / "cw" / "last.pt", weights_only=False)
-    assert saved["config"]["train"]["onestep_cell_weight"] == 3.0

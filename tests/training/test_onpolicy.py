@@ -133,8 +133,7 @@ def test_config_checks_and_rows():
     assert onpolicy_rows(TrainConfig(kind="flow", onpolicy_fraction=0.5, batch_size=32), 32) == 16
     assert onpolicy_rows(TrainConfig(kind="flow"), 32) == 0
     for bad in (dict(kind="diff", onpolicy_fraction=0.5), dict(kind="flow", onpolicy_fraction=1.5),
-                dict(kind="flow", onpolicy_fraction=0.5, couplings="x.npz"), dict(kind="flow", onpolicy_loss="l1"),
-                dict(kind="flow", onpolicy_steps=0)):
+                dict(kind="flow", onpolicy_loss="l1")):
         with pytest.raises(ValueError):
             TrainConfig(**bad)
 
@@ -142,7 +141,7 @@ def test_config_checks_and_rows():
 def test_an_onpolicy_run_trains_records_itself_and_differs(tmp_path):
     data_dir = tmp_path / "data"
     ensure_dataset(TINY_DATA, data_dir, workers=1)
-    on = train(tiny_run("flow", steps=3, onpolicy_fraction=0.5, onpolicy_loss="x0", onpolicy_steps=4),
+    on = train(tiny_run("flow", steps=3, onpolicy_fraction=0.5, onpolicy_loss="x0"),
                tmp_path / "on", data_dir, progress=False)
     off = train(tiny_run("flow", steps=3), tmp_path / "off", data_dir, progress=False)
     assert on.step == 3

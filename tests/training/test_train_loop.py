@@ -10,7 +10,7 @@ import torch
 from genplanner.nn.unet import UNet
 from training.objectives import loss_fn
 from training.predict import conditions, targets
-from training.train import RunConfig, State, dihedral, prior_cpu_seconds, step_generator, train
+from training.train import REMOVED, RunConfig, State, TrainConfig, dihedral, prior_cpu_seconds, step_generator, train
 from training.data import ensure_dataset
 from tiny_run import TINY_DATA, tiny_run
 
@@ -169,3 +169,14 @@ def test_prior_cpu_seconds_of_cards_and_checkpoints():
     assert prior_cpu_seconds({"training": {"seconds": 10.0}}) == 10.0
     assert prior_cpu_seconds({"train_seconds": 10.0, "cpu_seconds": 25.0}) == 25.0
     assert prior_cpu_seconds({"train_seconds": 10.0}) == 10.0
+
+
+def test_a_removed_lever_loads_at_its_old_default_and_is_refused_otherwise():
+    saved = {**asdict(TrainConfig(kind="flow", steps=7)), **REMOVED}  # a config written before the removal
+    assert TrainConfig.from_dict(saved) == TrainConfig(kind="flow", steps=7)
+    for key, value in (("couplings", "pairs.npz"), ("onestep_lean", 2), ("onestep_tie_right", 0.1),
+                       ("onpolicy_steps", 4)):
+        with pytest.raises(ValueError, match=key):
+            TrainConfig.from_dict({**saved, key: value})
+    with pytest.raises(TypeError):  # a key that never existed is not silently dropped
+        TrainConfig.from_dict({**saved, "bogus": 1})
