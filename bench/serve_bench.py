@@ -218,7 +218,7 @@ def raw_floor(store: Path, name: str, card: dict, steps: int, batches: list[int]
               mazes, min_time_s: float, runtime: str = "torchscript", cache_dir: Path | None = None) -> dict:
     """FLOPs per call and the median time of one sampler step (the work of one
     batched model call in the server) at each batch size, in this process, of
-    the planner as the service loads it (a guided planner with its guide) on
+    the planner as the service runs a run of ``steps`` (guided where it guides such runs) on
     ``runtime`` (``genplanner.runtimes``)."""
     import torch
     from torch.utils.flop_counter import FlopCounterMode
@@ -227,13 +227,16 @@ def raw_floor(store: Path, name: str, card: dict, steps: int, batches: list[int]
     from genplanner.guidance import load_planner
     from genplanner.samplers import SAMPLERS
 
-    torch.set_num_threads(threads)
+    # as the service runs them: torch on 1 thread beside ONNX Runtime's pool (service.app)
+    torch.set_num_threads(1 if runtime != "torchscript" else threads)
     pt = store / f"{name}.pt"
     scripted, card = load_planner(pt, card)
     guide = card.get("guidance")
     done = runtimes.convert(scripted, runtime, int(card["grid_size"]), threads, pt,
                             pt.parent / guide["guide"] if guide else None, cache_dir, card)
     module = done.module
+    if hasattr(module, "for_steps"):  # a guided planner guides runs of min_steps and more only
+        module, scripted = module.for_steps(steps), scripted.for_steps(steps)
     sampler = SAMPLERS[card["kind"]]
     n = int(card["grid_size"])
     conds = selfcond.input_for(module, torch.stack([torch.from_numpy(m.padded(n, n).condition()) for m in mazes]))

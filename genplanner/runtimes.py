@@ -157,13 +157,37 @@ def export_onnx(net: torch.nn.Module, grid: int) -> bytes:
     return buf.getvalue()
 
 
-def session(onnx: bytes | str, threads: int):
-    """An ONNX Runtime CPU session: ``threads`` intra-op threads, sequential graph."""
-    import onnxruntime as ort
+_pool_threads: int | None = None  # the size of the process's global ONNX Runtime thread pool (0: none)
 
+
+def session(onnx: bytes | str, threads: int):
+    """An ONNX Runtime CPU session on ``threads`` threads, sequential graph.
+
+    Every session of the process shares one global thread pool, of the first
+    session's ``threads`` (ONNX Runtime makes it once per process; a later
+    session asking for another count gets the pool as it is, with a warning).  With a pool per session, the two nets of a guided planner each
+    kept their own threads spinning after a call, while the other net ran:
+    measured on diff-48 at batch 1 (2 threads, one process per setting, 2026-12-24),
+    33-42 ms per guided step with a pool per session, 18-19 ms with the shared
+    pool; one net alone (flow-48) ran as fast either way (12-15 ms)."""
+    global _pool_threads
+    import onnxruntime as ort
+    from onnxruntime.capi import _pybind_state
+
+    if _pool_threads is None:
+        try:
+            _pybind_state.set_global_thread_pool_sizes(threads, 1)
+            _pool_threads = threads
+        except Exception:  # noqa: BLE001 - the process made its environment already: a pool per session
+            _pool_threads = 0
     so = ort.SessionOptions()
-    so.intra_op_num_threads = threads
-    so.inter_op_num_threads = 1
+    if _pool_threads:
+        so.use_per_session_threads = False
+        if threads != _pool_threads:
+            log.warning("ONNX Runtime's thread pool has %d threads, not the %d asked for", _pool_threads, threads)
+    else:
+        so.intra_op_num_threads = threads
+        so.inter_op_num_threads = 1
     so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     so.log_severity_level = 3  # errors only: unused-initializer notes are not news

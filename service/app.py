@@ -43,7 +43,11 @@ async def lifespan(app: FastAPI):
     asyncio.get_running_loop().set_default_executor(
         ThreadPoolExecutor(thread_name_prefix="genplanner-io", initializer=one_torch_thread))
     registry = await asyncio.to_thread(Registry.load, s.model_store, s.runtime, s.threads, s.runtime_cache)
-    batcher = Batcher(s.max_batch_rows, s.max_wait_ms, s.max_queue_rows, s.threads,
+    # Nets on ONNX Runtime run in its own thread pool (genplanner.runtimes); torch is then left with
+    # the samplers' elementwise updates, and a torch team of `threads` beside that pool slowed each
+    # call (flow-48, batch 8: 87-89 ms with 2 torch threads, 70-71 ms with one; 2026-12-24).
+    torch_threads = s.threads if any(m.runtime == "torchscript" for m in registry.models.values()) else 1
+    batcher = Batcher(s.max_batch_rows, s.max_wait_ms, s.max_queue_rows, torch_threads,
                       on_step=metrics.on_step, on_drop=metrics.on_drop)
     # warm up on the batcher's own thread: it is then the only thread with an OpenMP team
     await asyncio.wrap_future(batcher.start(lambda: [warm_up(m) for m in registry.models.values()]))

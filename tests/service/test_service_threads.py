@@ -14,11 +14,14 @@ from service.batcher import Batcher
 pytestmark = pytest.mark.anyio
 
 
-async def test_the_event_loop_and_its_worker_threads_run_torch_on_one_thread(store):
-    async with running(store, threads=2) as (app, client):
+@pytest.mark.parametrize("runtime, worker", [("torchscript", 2), ("onnxruntime", 1)])
+async def test_the_event_loop_and_its_worker_threads_run_torch_on_one_thread(store, runtime, worker):
+    """On ONNX Runtime the nets run in its own thread pool, and the worker's torch
+    (the samplers' elementwise updates) on one thread."""
+    async with running(store, threads=2, runtime=runtime) as (app, client):
         assert torch.get_num_threads() == 1
         assert await asyncio.to_thread(torch.get_num_threads) == 1
-        assert app.state.batcher.threads == 2
+        assert app.state.batcher.threads == worker
         r = await client.post("/plan", json={"maze": {"grid": ["S..#", ".#..", "..#G"]}, "samples": 2, "seed": 1})
         assert r.status_code == 200
         assert await asyncio.gather(*[asyncio.to_thread(torch.get_num_threads) for _ in range(4)]) == [1] * 4
