@@ -216,7 +216,7 @@ CASES: list[Case] = [
     Case("JSON 10 MB string, chunked (no Content-Length)", 413, lambda: plan(pad="x" * (10 * MB)), chunked=True),
     Case("JSON 1.5 MB grid row (under the limit; too large a maze)", 422,
          lambda: plan({"grid": ["S" + "." * 1_500_000 + "G"]})),
-    Case("JSON maze of 300 x 300 cells (larger than every model)", 422,
+    Case("JSON maze of 300 x 300 cells (past GENPLANNER_MAX_GRID, 128)", 422,
          lambda: plan({"grid": ["S" + "." * 299] + ["." * 300] * 298 + ["." * 299 + "G"]})),
     Case("JSON lone UTF-16 surrogate as a key", 422, lambda: b'{"maze": {"grid": ["S.G"]}, "\\ud800": 1}'),
     Case("JSON body in UTF-16", 200, lambda: plan().decode().encode("utf-16"), check=_planned),
@@ -445,6 +445,14 @@ def shutdown_under_load(store: Path, model: str, n: int = 16) -> dict:
 
 # --- the table ----------------------------------------------------------------------------
 
+def served_runtime(port: int, model: str) -> str:
+    """What runs ``model``'s nets in the server on ``port`` (its card in GET /models)."""
+    import urllib.request
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/models", timeout=30) as r:
+        cards = json.loads(r.read())["models"]
+    return next((c.get("runtime", "?") for c in cards if c["name"] == model), "?")
+
+
 def collect(store: Path, model_kind: str = "flow") -> dict:
     """Every case against one real server, then the overload, deadline and shutdown runs."""
     cards = store_cards(store)
@@ -454,14 +462,17 @@ def collect(store: Path, model_kind: str = "flow") -> dict:
     try:
         with Server(sub, name="hostile") as srv:
             rows = run_cases(srv.port)
-        return {"model": small, "cases": rows, "overload": overload(sub, small),
+            runtime = served_runtime(srv.port, small)
+        return {"model": small, "runtime": runtime, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                "cases": rows, "overload": overload(sub, small),
                 "deadline": deadline(sub, small), "shutdown": shutdown_under_load(sub, small)}
     finally:
         shutil.rmtree(sub, ignore_errors=True)  # symlinks only
 
 
 def markdown(res: dict) -> str:
-    out = [f"Sent over raw loopback sockets to `python -m service` (default settings, model `{res['model']}`); "
+    out = [f"Sent over raw loopback sockets to `python -m service` (default settings, model `{res['model']}` "
+           f"on {res.get('runtime', '?')}, {res.get('date', '?')}); "
            "expected statuses are asserted in `tests/robustness/test_hostile_inputs.py` against the ASGI app.", "",
            "| input | expected | got | ms | answer | verdict |", "|---|---|---|---|---|---|"]
     for r in res["cases"]:

@@ -53,7 +53,7 @@ async def lifespan(app: FastAPI):
     await asyncio.wrap_future(batcher.start(lambda: [warm_up(m) for m in registry.models.values()]))
     metrics.watch_batcher(batcher)
     app.state.registry, app.state.batcher = registry, batcher
-    app.state.planner = Planner(registry, batcher, s.max_steps, s.max_samples, s.canvas)
+    app.state.planner = Planner(registry, batcher, s.max_steps, s.max_samples, s.canvas, s.max_grid)
     app.state.ready = bool(registry.models)
     metrics.models_loaded.set(len(registry.models))
     metrics.watch_runtimes(registry.models.values())

@@ -50,14 +50,14 @@ async def family_names():
 async def random_maze(
         planner: PlannerDep,
         family: Annotated[Family, Query(description="one of GET /mazes/families")],
-        height: Annotated[int, Query(ge=1, description="rows, at most the largest served model's grid")],
-        width: Annotated[int, Query(ge=1, description="columns, at most the largest served model's grid")],
+        height: Annotated[int, Query(ge=1, description="rows, at most the largest maze served (GENPLANNER_MAX_GRID)")],
+        width: Annotated[int, Query(ge=1, description="columns, at most the largest maze served (GENPLANNER_MAX_GRID)")],
         seed: Annotated[int | None, Query(ge=0, le=2**63 - 1, description="same seed, same maze")] = None):
-    largest = max(m.grid_size for m in planner.registry.models.values())
+    largest = planner.max_grid or max(m.grid_size for m in planner.registry.models.values())
     for name, side in (("height", height), ("width", width)):
         if side > largest:
             raise ServiceError(422, "invalid_request",
-                               f"{name}: at most {largest} (the largest served model's grid), got {side}", name)
+                               f"{name}: at most {largest} (the largest maze served), got {side}", name)
     seed = secrets.randbits(63) if seed is None else seed
     try:  # a large lattice maze takes a while: off the event loop
         maze = await asyncio.to_thread(families.sample_maze, family, height, width, np.random.default_rng(seed))

@@ -6,6 +6,8 @@
    grid, or with ``canvas="fit"`` the maze's longer side rounded up to the
    net's down-sampling multiple (the nets are fully convolutional); ``auto``
    takes the canvas the model's card names (``canvas``), else the model's grid;
+   a maze larger than every model (up to ``GENPLANNER_MAX_GRID``) runs on the
+   largest convolutional net at its own size rounded up;
 3. draw the K initial noises from a generator seeded by the request, so the
    same seed gives the same answer whatever else shares the batch;
 4. run the K rows through the :class:`~service.batcher.Batcher`, candidate i
@@ -77,17 +79,18 @@ class Plan:
 
 class Planner:
     def __init__(self, registry: Registry, batcher: Batcher, max_steps: int, max_samples: int,
-                 canvas: str = "auto"):
+                 canvas: str = "auto", max_grid: int | None = None):
         if canvas not in ("auto", "model", "fit"):
             raise ValueError(f"canvas must be 'auto', 'model' or 'fit', got {canvas!r}")
         self.registry, self.batcher = registry, batcher
         self.max_steps, self.max_samples, self.canvas = max_steps, max_samples, canvas
+        self.max_grid = max_grid  # largest maze side (None: the largest model's grid, or its convolutional reach)
 
     def prepare(self, maze: Maze, model: str = "flow", steps: int | None = None, samples: int = 1,
                 seed: int | None = None, return_trajectory: bool = False,
                 return_candidates: bool = False, early_stop: bool = False) -> PlanJob:
         """Choose the model and check the options (ServiceError 422 if they do not fit)."""
-        m = self.registry.choose(model, *maze.shape)
+        m = self.registry.choose(model, *maze.shape, self.max_grid)
         limit = min(m.max_steps, self.max_steps)
         steps = int(m.card["default_steps"]) if steps is None else steps
         if m.kind == "cnn" and steps != 1:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import torch
 
-from genplanner import runtimes, selfcond
+from genplanner import canvas, runtimes, selfcond
 from genplanner.guidance import Guided, load_planner
 from genplanner.samplers import SAMPLERS, initial_noise
 
@@ -70,22 +70,23 @@ class LoadedModel:
     def multiple(self) -> int:
         """Grid sides the net accepts are multiples of this (its down-sampling
         factor); the model's own grid size when the card does not say."""
-        mults = ((self.card.get("config") or {}).get("model") or {}).get("channel_mults")
-        if not mults or self.card.get("ensemble"):
-            return self.grid_size
-        return 2 ** (len(mults) - 1)
+        return canvas.multiple_of(self.card)
+
+    @property
+    def convolutional(self) -> bool:
+        """Whether the net runs on grids other than its own (a U-Net of
+        :attr:`multiple` < grid; an ensemble's card does not say, so no)."""
+        return self.multiple < self.grid_size
 
     def canvas(self, height: int, width: int, mode: str) -> int:
-        """Side of the square grid an H x W maze runs on: the model's grid
-        ('model'), or the maze's longer side rounded up to :attr:`multiple` ('fit');
+        """Side of the square grid an H x W maze runs on (:func:`genplanner.canvas.canvas_side`);
         'auto' is what the model's card names (``canvas``, set where a measured
-        comparison chose it), else 'model'."""
+        comparison chose it), else 'model'.  A maze larger than the model's grid
+        runs at its own size rounded up (:meth:`Registry.choose` lets only
+        convolutional nets take one)."""
         if mode == "auto":
-            mode = self.card.get("canvas") if self.card.get("canvas") in ("model", "fit") else "model"
-        if mode == "model":
-            return self.grid_size
-        f = self.multiple
-        return min(self.grid_size, -(-max(height, width) // f) * f)
+            mode = self.card.get("canvas") if self.card.get("canvas") in canvas.MODES else "model"
+        return canvas.canvas_side(self.grid_size, self.multiple, height, width, mode)
 
     @property
     def max_steps(self) -> int:
@@ -195,25 +196,34 @@ class Registry:
                 log.info("loaded model %s (guide: %s)", models[-2].name, models[-2].card["guidance"]["guide"])
         return cls(models)
 
-    def choose(self, model: str, height: int, width: int) -> LoadedModel:
+    def choose(self, model: str, height: int, width: int, max_grid: int | None = None) -> LoadedModel:
         """The model named ``model``, or the smallest default model of kind
         ``model`` whose grid holds a ``height`` x ``width`` maze (of two at that
-        grid, the one trained on the maze families)."""
+        grid, the one trained on the maze families).  A maze larger than every
+        such grid, up to ``max_grid`` a side, goes to the largest of them that is
+        fully convolutional, which runs it at its own size (:meth:`LoadedModel.canvas`)."""
         need = max(height, width)
+        if max_grid is not None and need > max_grid:
+            raise ServiceError(422, "maze_too_large", f"maze is {height}x{width}; this service plans grids up to "
+                               f"{max_grid}x{max_grid} (GENPLANNER_MAX_GRID)", "maze")
         if model in self.models:
             m = self.models[model]
-            if m.grid_size < need:
+            if m.grid_size < need and not m.convolutional:
                 raise ServiceError(422, "maze_too_large", f"maze is {height}x{width} but model {m.name} "
-                                   f"plans {m.grid_size}x{m.grid_size} grids", "maze")
+                                   f"plans {m.grid_size}x{m.grid_size} grids only", "maze")
             return m
         kinds = sorted({m.kind for m in self.models.values()} | set(self.models))
         candidates = [m for m in self.models.values() if m.kind == model and m.is_default]
         if not candidates:
             raise ServiceError(422, "unknown_model", f"model {model!r} is not loaded; choose one of {kinds}", "model")
         fitting = [m for m in candidates if m.grid_size >= need]
-        if not fitting:
-            sizes = sorted(m.grid_size for m in candidates)
-            raise ServiceError(422, "maze_too_large", f"maze is {height}x{width}; {model} models support "
-                               f"grids up to {sizes[-1]}x{sizes[-1]} (sizes {sizes})", "maze")
+        if not fitting:  # larger than every grid: the largest convolutional net, at the maze's size
+            largest = max(m.grid_size for m in candidates if m.convolutional) if any(
+                m.convolutional for m in candidates) else None
+            if largest is None:
+                sizes = sorted(m.grid_size for m in candidates)
+                raise ServiceError(422, "maze_too_large", f"maze is {height}x{width}; {model} models support "
+                                   f"grids up to {sizes[-1]}x{sizes[-1]} (sizes {sizes})", "maze")
+            fitting = [m for m in candidates if m.grid_size == largest and m.convolutional]
         # the smallest grid; at equal grids a planner of every maze (trained on the families) first
         return min(fitting, key=lambda m: (m.grid_size, not m.general))

@@ -40,6 +40,10 @@ class Settings(BaseSettings):
                             "the maze's longer side rounded up to the net's down-sampling multiple (fully "
                             "convolutional nets; less compute for small mazes); 'auto' = the canvas the model's "
                             "card names (`canvas`), else 'model'")
+    max_grid: int = Field(128, ge=1, le=1024,
+                          description="largest maze side served; a maze larger than every model's grid runs on "
+                                      "the largest fully convolutional net at its own size rounded up to the net's "
+                                      "multiple (larger gets 422)")
     max_samples: int = Field(16, ge=1, le=1024, description="upper bound of `samples` (best-of-K)")
     shutdown_timeout_s: float = Field(30.0, ge=0, description="how long shutdown waits for in-flight rows")
     log_level: str = Field("info", description="python logging level")

@@ -21,30 +21,119 @@ def _fmt(prog: str) -> argparse.HelpFormatter:
     return argparse.HelpFormatter(prog, max_help_position=30)
 
 
-def _common(p: argparse.ArgumentParser, dataset: bool = True) -> None:
+def _common(p: argparse.ArgumentParser, dataset: bool = True, mazes: bool = False) -> None:
     p.add_argument("--data-dir", type=Path, default=Path("data"), metavar="DIR", help="dataset cache (default data/)")
     if dataset:  # the verbs that name a dataset themselves (the others read it from a checkpoint or card)
         p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
-        p.add_argument("--density", type=parse_density, default=(0.3, 0.3), metavar="P",
-                       help="wall probability, or lo:hi (default 0.3)")
+        if mazes:  # data and train: Table 1's generator at a density, or the maze families
+            p.add_argument("--mazes", type=_mazes, default=("", (0.3, 0.3)), metavar="SPEC",
+                           help="table1[:P or :LO:HI] (P 0.3), mix, or a family")
+        else:
+            p.add_argument("--density", type=parse_density, default=(0.3, 0.3), metavar="P",
+                           help="wall probability, or lo:hi (default 0.3)")
     p.add_argument("--threads", type=int, default=None, metavar="N", help="torch threads (default: all cores)")
 
 
-def _family_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--family", default="", metavar="NAME",
-                   help="maze families: mix, or one (training.family_data)")
-
-
 def _data_config(args, size: int):
-    """The dataset a data/train command names: Table 1's, or the families' (--family) with Table 1's sizes."""
+    """The dataset a data/train command names (--mazes): Table 1's, or the families' with Table 1's sizes."""
     from dataclasses import replace
-
-    from .family_data import check_family_tag
-    cfg = table1_config(size, args.seed, args.density, args.n_train)
-    if not args.family:
+    family, density = args.mazes
+    cfg = table1_config(size, args.seed, density, args.n_train)
+    if not family:
         return cfg
-    check_family_tag(args.family)
-    return replace(cfg, family=args.family, density=(0.0, 0.0), n_eval=500)
+    return replace(cfg, family=family, density=(0.0, 0.0), n_eval=500)
+
+
+# The compound flags: TEXT is split at ':', and an empty (or left-out) part keeps its default.
+def _parts(text: str, n: int, spec: str) -> list[str]:
+    parts = text.split(":")
+    if len(parts) > n:
+        raise argparse.ArgumentTypeError(f"expected {spec}, got {text!r}")
+    return parts + [""] * (n - len(parts))
+
+
+def _number(text: str, kind: type, default, what: str, low: float | None = None):
+    if text == "":
+        return default
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: expected {'a whole number' if kind is int else 'a number'}, "
+                                         f"got {text!r}") from None
+    if low is not None and not value >= low:  # (NaN fails too)
+        raise argparse.ArgumentTypeError(f"{what} must be >= {low}, got {text}")
+    return value
+
+
+def _fraction(text: str, what: str) -> float:
+    if text == "":
+        raise argparse.ArgumentTypeError(f"{what}: the fraction F is required")
+    value = _number(text, float, 0.0, what)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{what} must be in [0, 1], got {text}")
+    return value
+
+
+def _loss(text: str, losses: tuple[str, ...], default: str, what: str) -> str:
+    if text and text not in losses:
+        raise argparse.ArgumentTypeError(f"{what} loss must be one of {', '.join(losses)}, got {text!r}")
+    return text or default
+
+
+def _lr(text: str) -> tuple[float, int, int]:
+    """LR[:WARMUP[:COOLDOWN]] -> (lr, warmup, cooldown)."""
+    lr, warmup, cooldown = _parts(text, 3, "LR[:WARMUP[:COOLDOWN]]")
+    return (_number(lr, float, 1e-3, "lr", 0.0), _number(warmup, int, 200, "warm-up", 0),
+            _number(cooldown, int, 0, "cool-down", 0))
+
+
+def _onpolicy(text: str) -> tuple[float, str]:
+    """F[:LOSS] -> (onpolicy_fraction, onpolicy_loss)."""
+    f, loss = _parts(text, 2, "F[:LOSS]")
+    return _fraction(f, "on-policy fraction"), _loss(loss, ONPOLICY_LOSSES, "velocity", "on-policy")
+
+
+def _onestep(text: str) -> tuple[float, str, float]:
+    """F[:LOSS[:W]] -> (onestep_fraction, onestep_loss, onestep_fail_weight)."""
+    f, loss, w = _parts(text, 3, "F[:LOSS[:W]]")
+    return (_fraction(f, "one-step fraction"), _loss(loss, ONESTEP_LOSSES, "mse", "one-step"),
+            _number(w, float, 1.0, "one-step fail weight", 1))
+
+
+def _unet(text: str) -> dict:
+    """C:B:A -> the given ones of base_channels, res_blocks and attn_levels (A comma-separated)."""
+    c, b, a = _parts(text, 3, "C:B:A (width, res blocks, attention levels)")
+    shape = {"base_channels": _number(c, int, None, "U-Net width", 1),
+             "res_blocks": _number(b, int, None, "res blocks", 1)}
+    if a:
+        if "" in a.split(","):
+            raise argparse.ArgumentTypeError(f"attention levels: expected levels like 2,3, got {a!r}")
+        shape["attn_levels"] = tuple(sorted({_number(x, int, None, "attention level") for x in a.split(",")}))
+    return {k: v for k, v in shape.items() if v is not None}
+
+
+def _every(text: str) -> tuple[int, int]:
+    """EVAL[:CKPT] -> (eval_every, ckpt_every)."""
+    ev, ck = _parts(text, 2, "EVAL[:CKPT]")
+    return _number(ev, int, 500, "eval every", 1), _number(ck, int, 250, "checkpoint every", 1)
+
+
+def _mazes(text: str) -> tuple[str, tuple[float, float]]:
+    """table1 (density 0.3), table1:P, table1:LO:HI, mix or one family -> (family, density)."""
+    from .family_data import check_family_tag
+    name, _, density = text.partition(":")
+    if name == "table1":
+        try:
+            return "", parse_density(density) if density else (0.3, 0.3)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    if density:
+        raise argparse.ArgumentTypeError(f"only table1 takes a density (table1:P or table1:LO:HI), got {text!r}")
+    try:
+        check_family_tag(name)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"{e}, or table1[:P]") from None
+    return name, (0.3, 0.3)
 
 
 def _positive_int(text: str) -> int:
@@ -57,7 +146,7 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m training")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
@@ -67,8 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     d = verb("data", "generate (or check) the Table-1 datasets")
     d.add_argument("--size", type=int, nargs="+", default=sorted(TABLE1), metavar="N", help="grid sizes (default all)")
     d.add_argument("--n-train", type=int, default=None, metavar="N", help="train mazes (default: Table 1's)")
-    _family_option(d)
-    _common(d)
+    _common(d, mazes=True)
 
     t = verb("train", "train one model (docs/training.md)",
              usage="python -m training train --model KIND --size N [options]")
@@ -76,39 +164,28 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--size", type=int, choices=sorted(TABLE1), required=True)
     t.add_argument("--steps", type=int, default=3000, metavar="N", help="total optimizer steps (default 3000)")
     t.add_argument("--batch-size", type=int, default=32, metavar="N", help="per process (default 32)")
-    t.add_argument("--lr", type=float, default=1e-3, help="peak learning rate (default 1e-3)")
+    t.add_argument("--lr", type=_lr, default=(1e-3, 200, 0), metavar="LR[:WARM[:COOL]]",
+                   help="peak lr, warm-up, cool-down steps (1e-3:200:0)")
     t.add_argument("--ema-decay", type=float, default=0.999, metavar="D", help="(default 0.999)")
-    t.add_argument("--warmup", type=int, default=200, metavar="N", help="linear lr warm-up steps (default 200)")
-    t.add_argument("--cooldown", type=int, default=0, metavar="N", help="linear lr decay to 0 over the last N steps")
-    t.add_argument("--augment", action="store_true", help="a random dihedral transform per batch")
-    t.add_argument("--relabel", action="store_true", help="with --augment: targets are the new mazes' A* paths")
+    t.add_argument("--augment", action="store_true", help="random dihedral transform, A* relabelled")
     t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto", metavar="P",
                    help="auto (bf16 on CUDA/AMX), fp32 or bf16")
     t.add_argument("--diff-weighting", choices=DIFF_WEIGHTINGS, default="uniform", metavar="W",
                    help="diff: uniform (the paper's) or snr-trunc")
-    t.add_argument("--t1-fraction", type=float, default=0.0, metavar="F", help="flow: share of rows at t = 1")
     t.add_argument("--length-power", type=float, default=0.0, metavar="P",
                    help="draw mazes ∝ (A* length)^P (default 0)")
-    t.add_argument("--onpolicy-fraction", type=float, default=0.0, metavar="F",
-                   help="flow: share of rows on the sampler's states")
-    t.add_argument("--onpolicy-loss", choices=ONPOLICY_LOSSES, default="velocity", metavar="L",
-                   help="their MSE: velocity (default) or x0")
-    t.add_argument("--onestep-fraction", type=float, default=0.0, metavar="F",
-                   help="flow: share of self-consistent rows at t = 1")
-    t.add_argument("--onestep-loss", choices=ONESTEP_LOSSES, default="mse", metavar="L",
-                   help="their loss: mse (default) or hinge")
-    t.add_argument("--onestep-fail-weight", type=float, default=1.0, metavar="W",
-                   help="weight of a row whose plan fails (default 1)")
+    t.add_argument("--onpolicy", type=_onpolicy, default=(0.0, "velocity"), metavar="F[:LOSS]",
+                   help="flow: share on sampler states; velocity|x0")
+    t.add_argument("--onestep", type=_onestep, default=(0.0, "mse", 1.0), metavar="F[:LOSS[:W]]",
+                   help="flow: share at t = 1; mse|hinge; fail weight")
     t.add_argument("--n-train", type=int, default=None, metavar="N", help="train mazes (default: Table 1's)")
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all", metavar="C",
                    help="channels shown: all walls start_goal none")
     t.add_argument("--self-cond", action="store_true", default=None, help="flow: the net also sees its last x̂_0")
-    t.add_argument("--base-channels", type=int, default=None, metavar="N", help="U-Net width (default 16)")
-    t.add_argument("--res-blocks", type=int, default=None, metavar="N", help="res blocks per level (default 1)")
-    t.add_argument("--attn-levels", type=int, nargs="+", default=None, metavar="L",
-                   help="levels with attention (default 3)")
-    t.add_argument("--eval-every", type=int, default=500, metavar="N", help="held-out check every N steps")
-    t.add_argument("--ckpt-every", type=int, default=250, metavar="N", help="checkpoint every N steps")
+    t.add_argument("--unet", type=_unet, default={}, metavar="C:B:A",
+                   help="width:res blocks:attn levels a,b (16:1:3)")
+    t.add_argument("--every", type=_every, default=(500, 250), metavar="EVAL[:CKPT]",
+                   help="held-out check, checkpoint (500:250)")
     t.add_argument("--train-seed", type=int, default=0, metavar="S", help="weights, batches and noise (default 0)")
     t.add_argument("--runs", type=Path, default=Path("runs"), metavar="DIR", help="checkpoints (default runs/)")
     t.add_argument("--name", default=None, help="run name (default KIND-SIZE[-COND])")
@@ -116,10 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--init", type=Path, default=None, metavar="PT", help="start from these weights (or grow them)")
     t.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR",
                    help="exported models (default model_store/)")
-    _family_option(t)
     t.add_argument("--max-minutes", type=float, default=None, metavar="M", help="stop (and checkpoint) after M")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _common(t)
+    _common(t, mazes=True)
 
     e = verb("eval", "the paper's tables on the committed checkpoints")
     e.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR")
@@ -176,7 +251,11 @@ def main(argv: list[str] | None = None) -> int:
     c = verb("curves", "learning curves (validity vs CPU-hours) of the cards")
     c.add_argument("--store", type=Path, default=Path("model_store"), metavar="DIR")
     c.add_argument("--out", type=Path, default=Path("docs/results/learning_curves.md"), metavar="MD")
+    return ap
 
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
     args = ap.parse_args(argv)
     if getattr(args, "threads", None):
         torch.set_num_threads(args.threads)
@@ -197,9 +276,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "train":
         from .train import RunConfig, TrainConfig, model_config_for, model_name, resumed_model_shape, train
         name = args.name or model_name(args.model, args.size, args.conditioning, bool(args.self_cond))
-        attn = tuple(sorted(set(args.attn_levels))) if args.attn_levels is not None else None
-        overrides = {k: v for k, v in (("base_channels", args.base_channels), ("res_blocks", args.res_blocks),
-                                       ("attn_levels", attn), ("self_cond", args.self_cond)) if v is not None}
+        overrides = dict(args.unet)  # only the parts of --unet given
+        if args.self_cond is not None:
+            overrides["self_cond"] = args.self_cond
         if args.self_cond and args.model != "flow":
             ap.error("--self-cond is for the flow model only")
         if args.resume:  # continue the saved net's shape unless told otherwise
@@ -208,25 +287,28 @@ def main(argv: list[str] | None = None) -> int:
             mcfg = model_config_for(args.model, conditioning=args.conditioning, **overrides)
         except ValueError as e:
             ap.error(str(e))
+        (lr, warmup, cooldown), (eval_every, ckpt_every) = args.lr, args.every
+        (onpolicy_fraction, onpolicy_loss), (onestep_fraction, onestep_loss, onestep_fail_weight) = \
+            args.onpolicy, args.onestep
         try:
-            tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
-                               warmup=args.warmup, cooldown=args.cooldown, ema_decay=args.ema_decay,
-                               seed=args.train_seed, augment=args.augment, relabel=args.relabel,
-                               diff_weighting=args.diff_weighting, t1_fraction=args.t1_fraction,
-                               length_power=args.length_power, onpolicy_fraction=args.onpolicy_fraction,
-                               onpolicy_loss=args.onpolicy_loss, onestep_fraction=args.onestep_fraction,
-                               onestep_loss=args.onestep_loss, onestep_fail_weight=args.onestep_fail_weight,
-                               precision=args.precision, eval_every=args.eval_every, ckpt_every=args.ckpt_every)
+            tcfg = TrainConfig(kind=args.model, steps=args.steps, batch_size=args.batch_size, lr=lr,
+                               warmup=warmup, cooldown=cooldown, ema_decay=args.ema_decay,
+                               seed=args.train_seed, augment=args.augment, relabel=args.augment,
+                               diff_weighting=args.diff_weighting, length_power=args.length_power,
+                               onpolicy_fraction=onpolicy_fraction, onpolicy_loss=onpolicy_loss,
+                               onestep_fraction=onestep_fraction, onestep_loss=onestep_loss,
+                               onestep_fail_weight=onestep_fail_weight, precision=args.precision,
+                               eval_every=eval_every, ckpt_every=ckpt_every)
         except ValueError as e:
             ap.error(str(e))
         try:
             run = RunConfig(_data_config(args, args.size), mcfg, tcfg)
         except ValueError as e:
             ap.error(str(e))
-        try:
+        try:  # the progress bar only on a terminal
             st = train(run, args.runs / name, args.data_dir, resume=args.resume, init=args.init,
                        store_file=args.store / f"{name}.pt", max_minutes=args.max_minutes,
-                       progress=not args.no_progress)
+                       progress=sys.stderr.isatty())
         except ValueError as e:  # a run that cannot start as asked (e.g. a resume with other inputs)
             ap.error(str(e))
         print(json.dumps({"name": name, "step": st.step, "seconds": round(st.train_seconds, 1),

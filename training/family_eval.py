@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from genplanner.canvas import canvas_side, multiple_of
 from genplanner.families import FAMILIES, min_side
 from genplanner.guidance import load_planner
 from genplanner.maze import Maze
@@ -38,18 +40,6 @@ LARGE = (96, 128)  # report only: the nets are fully convolutional
 TABLE1 = "table1"  # pseudo-family: Table 1's own eval split (square sizes 8-48 only)
 
 
-def canvas_side(card: dict, height: int, width: int, mode: str) -> int:
-    """The square grid an H x W maze runs on (service.registry's rule, beyond the
-    model's grid too for the large-grid report)."""
-    n = int(card["grid_size"])
-    side = max(height, width)
-    if mode == "model" and side <= n:
-        return n
-    f = 2 ** (len(card["config"]["model"]["channel_mults"]) - 1)
-    fit = -(-side // f) * f
-    return fit if side > n else min(n, fit)
-
-
 def pad(arrays: dict, side: int) -> dict:
     """The split's mazes in the top-left corner of a side x side canvas of walls."""
     n, h, w = arrays["walls"].shape
@@ -62,30 +52,38 @@ def pad(arrays: dict, side: int) -> dict:
 
 
 @torch.inference_mode()
-def score_split(module, kind: str, arrays: dict, steps: int, samples: int, side: int,
-                seed: int = 0, batch_rows: int = 64) -> dict:
-    """Metrics of best-of-``samples`` plans (1: a single sample) on one split."""
+def plan_outputs(module, kind: str, arrays: dict, steps: int, samples: int, side: int,
+                 seed: int = 0, batch_rows: int = 64) -> np.ndarray:
+    """The planner's outputs (n, samples, H, W) on a split, as the service makes
+    them: each maze padded to the side x side canvas, candidate i on symmetry i,
+    mapped back and cropped to the maze."""
     n, h, w = arrays["walls"].shape
     canvas = pad(arrays, side)
     cond_all = torch.from_numpy(np.stack([canvas["walls"], canvas["start"], canvas["goal"]], 1)).float()
     g = torch.Generator().manual_seed(seed)
     per_call = max(1, batch_rows // samples)
-    res, valid_any = [], 0
-    t0 = time.time()
+    outs = []
     for i0 in range(0, n, per_call):
         idx = range(i0, min(n, i0 + per_call))
         cond = torch.cat([to_candidates(cond_all[i], samples) for i in idx])
         x1 = initial_noise(len(cond), side, side, g)
         x, _ = sample(kind, module, cond, steps, g, x=x1)
         x = torch.stack([from_candidates(xm) for xm in x.reshape(-1, samples, *x.shape[1:])])
-        x = x[:, :, 0, :h, :w].numpy()
-        for j, i in enumerate(idx):
-            maze = Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
-            _, best, n_valid = best_of(maze, x[j], int(arrays["length"][i]))
-            res.append(best)
-            valid_any += n_valid > 0
+        outs.append(x[:, :, 0, :h, :w].numpy())
+    return np.concatenate(outs)
+
+
+def score_split(module, kind: str, arrays: dict, steps: int, samples: int, side: int,
+                seed: int = 0, batch_rows: int = 64) -> dict:
+    """Metrics of best-of-``samples`` plans (1: a single sample) on one split."""
+    t0 = time.time()
+    x = plan_outputs(module, kind, arrays, steps, samples, side, seed, batch_rows)
+    res = []
+    for i in range(len(x)):
+        maze = Maze.from_masks(arrays["walls"][i], arrays["start"][i], arrays["goal"][i])
+        res.append(best_of(maze, x[i], int(arrays["length"][i]))[1])
     row = summarize(res)
-    row.update(n=n, steps=steps, samples=samples, canvas=side, seconds=round(time.time() - t0, 1))
+    row.update(n=len(x), steps=steps, samples=samples, canvas=side, seconds=round(time.time() - t0, 1))
     return row
 
 
@@ -121,7 +119,7 @@ def shapes_for(names: list[str]) -> list[tuple[int, int]]:
 
 def run(store: Path, models: list[str], families: list[str], shapes: list[tuple[int, int]], n: int,
         samples: list[int], canvas: str, steps: int | None, out: Path | None,
-        data_dir: Path = Path("data")) -> list[dict]:
+        data_dir: Path = Path("data"), command: str = "") -> list[dict]:
     rows = []
     for name in models:
         module, card = load_planner(store / f"{name}.pt")
@@ -135,26 +133,29 @@ def run(store: Path, models: list[str], families: list[str], shapes: list[tuple[
                     continue
                 if arrays is None:  # the shape is not one this family has
                     continue
-                side = canvas_side(card, h, w, canvas)
+                side = canvas_side(int(card["grid_size"]), multiple_of(card), h, w, canvas)
                 for k in samples:
                     r = score_split(module, card["kind"], arrays, k_steps, k, side)
-                    r.update(model=name, family=fam, height=h, width=w)
+                    r.update(model=name, family=fam, height=h, width=w, command=command)
                     rows.append(r)
                     print(f"{name} {fam:12s} {h}x{w} K={k}: validity {r['validity']:.1f} single-path "
                           f"{r['single_path']:.1f} LR {r['length_ratio'] or 0:.3f} ({r['seconds']} s)", flush=True)
                     if out is not None:
-                        write(rows, out, canvas)
+                        write(rows, out, canvas, command)
     return rows
 
 
-def write(rows: list[dict], out: Path, canvas: str) -> None:
-    """OUT.json (every row) and OUT.md: per model and K, a table of families by
-    shapes, each cell validity / single-path %, then the length ratios."""
+def write(rows: list[dict], out: Path, canvas: str, command: str = "") -> None:
+    """OUT.json (every row) and OUT.md: the command that wrote them, then per model
+    and K a table of families by shapes, each cell validity / single-path %, then
+    the length ratios."""
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(rows, indent=1))
     lines = [f"# Maze families: validity / single-path %, held-out splits (seed {EVAL_SEED})", "",
              f"Canvas `{canvas}`; n mazes per cell (in brackets); K = candidates of verified best-of-K; "
              f"`{TABLE1}` is the first n of Table 1's eval split.", ""]
+    if command:
+        lines[2:2] = [f"Command: `{command}`", ""]
     for model, k in dict.fromkeys((r["model"], r["samples"]) for r in rows):
         sel = [r for r in rows if r["model"] == model and r["samples"] == k]
         shapes = list(dict.fromkeys(f"{r['height']}x{r['width']}" for r in sel))
@@ -198,8 +199,10 @@ def main(argv: list[str] | None = None) -> int:
         shapes = shapes_for(args.shapes)
     except ValueError:
         ap.error(f"--shapes: expected square, nonsquare, large or HxW, got {args.shapes}")
+    import shlex
+    command = "python -m training.family_eval " + shlex.join(sys.argv[1:] if argv is None else argv)
     run(args.store, args.models, args.families, shapes, args.n, args.samples, args.canvas, args.steps, args.out,
-        args.data_dir)
+        args.data_dir, command)
     return 0
 
 

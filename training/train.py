@@ -287,7 +287,7 @@ def resumed_model_shape(ckpt: Path, store_file: Path | None = None) -> dict:
     """The base_channels / res_blocks / attn_levels / self_cond of the run a ``--resume``
     continues: its runs/ checkpoint, else the exported model's card; {} when
     neither exists. So a grown run resumes as itself without repeating
-    --res-blocks or --attn-levels."""
+    the shape in --unet."""
     if Path(ckpt).exists():
         cfg = torch.load(ckpt, map_location="cpu", weights_only=True)["config"]["model"]
     elif store_file is not None and Path(store_file).with_suffix(".json").exists():
@@ -325,9 +325,9 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
     if world > 1 and tc.onpolicy_fraction:
         # two forward passes with gradient in one step (plain rows, on-policy rows) are not
         # something DistributedDataParallel allows before one backward
-        raise ValueError("--onpolicy-fraction runs in one process only, not under torchrun (DDP)")
+        raise ValueError("--onpolicy runs in one process only, not under torchrun (DDP)")
     if world > 1 and tc.onestep_fraction and tc.onestep_fraction < 1.0:
-        raise ValueError("--onestep-fraction below 1 runs in one process only, not under torchrun (DDP)")
+        raise ValueError("--onestep with a share below 1 runs in one process only, not under torchrun (DDP)")
     device = torch.device(f"cuda:{rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu")
     bf16 = use_bf16(tc.precision, device)
     if rank == 0:

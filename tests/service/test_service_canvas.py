@@ -110,3 +110,38 @@ async def test_auto_canvas_is_the_one_the_card_names(conv_store, tmp_path):
     async with running(tmp_path) as (app, client):
         general = (await client.post("/plan", json=ask)).json()
     assert table1["canvas"] == 16 and general["canvas"] == 4 and general["validity"]
+
+
+async def test_a_maze_larger_than_every_model_runs_at_its_own_size_on_a_convolutional_net(conv_store):
+    """flow-16 down-samples by 4: a 2 x 22 corridor runs on a 24 x 24 canvas, by kind or by name."""
+    rows = ["S" + "." * 21, "." * 21 + "G"]
+    async with running(conv_store) as (app, client):
+        by_kind = await client.post("/plan", json={"maze": {"grid": rows}, "samples": 2, "seed": 3})
+        by_name = await client.post("/plan", json={"maze": {"grid": rows}, "model": "flow-16"},
+                                    headers={"accept": "image/png"})
+    body = by_kind.json()
+    assert by_kind.status_code == 200 and body["model"] == "flow-16" and body["canvas"] == 24
+    assert body["validity"] and [len(x) for x in body["path_mask"]] == [22, 22]
+    assert by_name.status_code == 200 and by_name.headers["x-canvas"] == "24"
+
+
+async def test_a_maze_past_the_largest_served_side_is_refused_with_the_setting_named(conv_store):
+    async with running(conv_store, max_grid=20) as (app, client):
+        r = await client.post("/plan", json={"maze": {"grid": ["S" + "." * 21, "." * 21 + "G"]}})
+        ok = await client.post("/plan", json={"maze": {"grid": ["S" + "." * 19, "." * 19 + "G"]}})
+        random = await client.get("/mazes/random", params={"family": "open", "height": 21, "width": 4})
+    assert r.status_code == 422 and r.json()["error"]["type"] == "maze_too_large"
+    assert "GENPLANNER_MAX_GRID" in r.json()["error"]["message"] and "20x20" in r.json()["error"]["message"]
+    assert ok.status_code == 200 and ok.json()["canvas"] == 20
+    assert random.status_code == 422 and "at most 20" in random.json()["error"]["message"]
+
+
+async def test_a_net_without_a_downsampling_factor_plans_its_own_grid_only(tmp_path):
+    """No channel_mults in the card (or an ensemble): not known to be convolutional, so 422, by kind and by name."""
+    write_model(tmp_path, "flow-8", "flow", 8, torch.jit.script(FlowOracle()))
+    rows = {"maze": {"grid": ["S" + "." * 9, "." * 9 + "G"]}}
+    async with running(tmp_path) as (app, client):
+        by_kind = await client.post("/plan", json=rows)
+        by_name = await client.post("/plan", json={**rows, "model": "flow-8"})
+    assert by_kind.status_code == by_name.status_code == 422
+    assert "up to 8x8" in by_kind.json()["error"]["message"] and "8x8 grids only" in by_name.json()["error"]["message"]

@@ -40,8 +40,8 @@ async def test_a_random_maze_of_each_family_is_its_seeds_maze_and_plans(store):
 
 @pytest.mark.parametrize("params, field, words", [
     (dict(family="spiral", height=9, width=9), "family", "dfs"),
-    (dict(family="dfs", height=17, width=9), "height", "at most 16"),
-    (dict(family="dfs", height=9, width=99), "width", "got 99"),
+    (dict(family="dfs", height=129, width=9), "height", "at most 128"),
+    (dict(family="dfs", height=9, width=999), "width", "got 999"),
     (dict(family="dfs", height=9, width=2), "width", "at least 3"),
     (dict(family="dfs", height=0, width=9), "height", "greater than or equal to 1"),
     (dict(family="dfs", height=9, width=9, seed=-1), "seed", "greater than or equal to 0"),

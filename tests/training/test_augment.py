@@ -67,9 +67,13 @@ def test_relabelled_training_runs_and_is_recorded(tmp_path):
     assert sd["config"]["train"]["relabel"] is True
 
 
-def test_cli_refuses_relabel_without_augment(capsys):
+def test_cli_augment_is_augment_with_relabel(tmp_path, monkeypatch):
+    """`train --augment` is the dihedral transform with A* relabelling: both fields
+    are set in the config the run saves (and neither without the flag)."""
     from training.__main__ import main
-    with pytest.raises(SystemExit) as e:
-        main(["train", "--model", "flow", "--size", "8", "--relabel"])
-    assert e.value.code == 2
-    assert "relabel needs augment" in capsys.readouterr().err
+    saved = []
+    monkeypatch.setattr("training.train.train", lambda run, *a, **kw: saved.append(run.train) or
+                        type("St", (), {"step": 0, "train_seconds": 0.0, "history": []})())
+    for flags in (["--augment"], []):
+        assert main(["train", "--model", "flow", "--size", "8", "--runs", str(tmp_path), *flags]) == 0
+    assert [(tc.augment, tc.relabel) for tc in saved] == [(True, True), (False, False)]

@@ -112,7 +112,7 @@ def test_training_restarts_from_an_exported_model(how, tmp_path, data_dir):
 
 
 def test_init_grows_a_deeper_net_from_an_exported_model(tmp_path, data_dir):
-    """--init with --res-blocks above the parent's: the new blocks start as the
+    """--init with more res blocks (--unet) than the parent's: the new blocks start as the
     identity, so the grown net (lr 0) predicts exactly what the parent does."""
     run = tiny_run("flow", steps=20, warmup=0, lr=3e-3)
     train(run, tmp_path / "run", data_dir, progress=False)
@@ -151,7 +151,7 @@ def test_init_from_another_size_or_kind_starts_a_new_curve(tmp_path, data_dir):
 
 
 def test_resume_keeps_the_shape_of_a_grown_run(tmp_path, data_dir):
-    """`train --resume` without --res-blocks continues the saved net's shape: from
+    """`train --resume` without --unet continues the saved net's shape: from
     the runs/ checkpoint when there is one, else from the exported model's card."""
     run = tiny_run("flow", steps=2)
     deep = replace(run, model=replace(run.model, res_blocks=2))
@@ -177,7 +177,7 @@ def test_resume_keeps_grown_attention_levels(tmp_path, data_dir):
 def test_cli_refuses_attention_outside_the_net(tmp_path, capsys):
     from training.__main__ import main
     with pytest.raises(SystemExit) as e:
-        main(["train", "--model", "flow", "--size", "8", "--attn-levels", "4", "--steps", "1",
+        main(["train", "--model", "flow", "--size", "8", "--unet", "::4", "--steps", "1",
               "--data-dir", str(tmp_path), "--runs", str(tmp_path / "runs")])
     assert e.value.code == 2
     assert "outside the U-Net's levels 0..3" in capsys.readouterr().err

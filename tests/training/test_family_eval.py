@@ -32,13 +32,6 @@ def store(tmp_path_factory):
     return root, card
 
 
-def test_canvas_rules():
-    card = {"grid_size": 48, "config": {"model": {"channel_mults": [1, 2, 4, 8]}}}
-    assert FE.canvas_side(card, 5, 44, "model") == 48 and FE.canvas_side(card, 5, 44, "fit") == 48
-    assert FE.canvas_side(card, 15, 15, "fit") == 16 and FE.canvas_side(card, 8, 3, "fit") == 8
-    assert FE.canvas_side(card, 96, 96, "model") == 96 and FE.canvas_side(card, 100, 7, "fit") == 104
-
-
 @pytest.mark.parametrize("canvas", ["model", "fit"])
 def test_oracle_scores_are_exact_on_the_maze_as_drawn(store, canvas, tmp_path):
     root, _ = store
@@ -56,6 +49,15 @@ def test_oracle_scores_are_exact_on_the_maze_as_drawn(store, canvas, tmp_path):
     text = out.with_suffix(".md").read_text()
     assert "## oracle-16, K = 3" in text and "| dfs | 100.0 / " in text
     assert len(json.loads(out.with_suffix(".json").read_text())) == 4
+
+
+def test_the_report_names_the_command_that_wrote_it(store, tmp_path):
+    root, _ = store
+    out = tmp_path / "fam"
+    assert FE.main(["--store", str(root), "--models", "oracle-16", "--families", "open", "--shapes", "7x9",
+                    "--n", "2", "--out", str(out)]) == 0
+    assert (f"Command: `python -m training.family_eval --store {root} --models oracle-16 --families open "
+            f"--shapes 7x9 --n 2 --out {out}`") in out.with_suffix(".md").read_text()
 
 
 def test_shapes_and_refusals(store, capsys):

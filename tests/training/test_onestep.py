@@ -1,6 +1,6 @@
 """Self-consistent one-step rows (training.onestep): the t = 1 call is scored
 against the shortest route its own estimate favours, not A*'s tie-break, and
-the training loop's --onestep-fraction."""
+the training loop's --onestep rows."""
 from __future__ import annotations
 
 import numpy as np

@@ -1,6 +1,6 @@
 """On-policy rows (training.onpolicy): the sampler's own states, the
 belief-consistent shortest-route targets, the velocity that points at them,
-and the training loop's --onpolicy-fraction."""
+and the training loop's --onpolicy rows."""
 from __future__ import annotations
 
 import numpy as np
