@@ -4,45 +4,56 @@
 #   served   the served default of each kind at each size: the model the service
 #            picks for a maze of that size (the smallest grid that holds it; at
 #            one grid a model trained on the families first), K = 1
+#   nonsquare  the same on the non-square shapes (5x44 48x17 24x48 31x40: the 48 models)
 #   mix      flow-48-mix (served by name) at every size, K = 1
+#   table1   the served soups on the first 1,000 mazes of Table 1's eval split (250 at 8)
 #   best8    verified best-of-8 of the served flow defaults
-#   large    the 48-grid nets on 96x96 and 128x128 mazes (report only)
+#   large    the Table-1 48 net on 96x96 and 128x128 mazes (report only)
 #   figure   a few plans per family (docs/results/families_plans.png)
 #   page     docs/results/families.md from the JSON files
 # N (default 30) mazes per cell, N_NS (default 20) on the non-square shapes,
 # N8 (default 10) for best-of-8; THREADS (default 1) torch threads per process.
-# FLOW16 names the served flow model at 16 (flow-16, or flow-16-mix once it is the default).
+# The served flow defaults at 8, 16 and 48 are the weight soups flow-8-soup, flow-16-soup
+# and flow-48-soup; the Table-1 nets flow-8, flow-16 and flow-48 are measured beside them.
 set -eu
-N=${N:-30}; N_NS=${N_NS:-20}; N8=${N8:-10}; T=${THREADS:-1}; FLOW16=${FLOW16:-flow-16}
+N=${N:-30}; N_NS=${N_NS:-20}; N8=${N8:-10}; T=${THREADS:-1}
 out=docs/results
 fe() { python -m training.family_eval --threads "$T" --families table1 random open dfs kruskal prim wilson braid \
   percolation rooms caves blocks "$@"; }
-parts=${*:-served mix best8 large figure page}
+parts=${*:-served nonsquare mix table1 best8 large figure page}
 for part in $parts; do
   case $part in
     served)
-      fe --models flow-8 cnn-8 diff-8 --shapes 8 --n "$N" --out $out/families_served_8
-      fe --models "$FLOW16" cnn-16 diff-16 --shapes 16 --n "$N" --out $out/families_served_16
+      fe --models flow-8-soup flow-8 cnn-8 diff-8 --shapes 8 --n "$N" --out $out/families_served_8
+      fe --models flow-16-soup flow-16 cnn-16 diff-16 --shapes 16 --n "$N" --out $out/families_served_16
       fe --models flow-32 cnn-32 diff-32 --shapes 32 --n "$N" --out $out/families_served_32
-      fe --models flow-48 cnn-48 diff-48 --shapes 48 --n "$N" --out $out/families_served_48
-      fe --models flow-48 cnn-48 diff-48 --shapes nonsquare --n "$N_NS" --out $out/families_served_nonsquare ;;
+      fe --models flow-48-soup flow-48 cnn-48 diff-48 --shapes 48 --n "$N" --out $out/families_served_48 ;;
+    nonsquare)
+      fe --models flow-48 cnn-48 diff-48 --shapes nonsquare --n "$N_NS" --out $out/families_served_nonsquare
+      fe --models flow-48-soup --shapes nonsquare --n "$N_NS" --out $out/families_served_nonsquare_soup ;;
     mix)
       fe --models flow-48-mix --shapes square --n "$N" --out $out/families_flow-48-mix
       fe --models flow-48-mix --shapes nonsquare --n "$N_NS" --out $out/families_flow-48-mix_nonsquare ;;
+    table1)
+      for m in flow-8-soup:8 flow-16-soup:16 flow-48-soup:48; do
+        python -m training.family_eval --threads "$T" --families table1 --models ${m%%:*} --shapes ${m##*:} \
+          --n 1000 --out $out/families_table1_${m%%:*}
+      done ;;
     best8)
-      fe --models flow-8 --shapes 8 --n "$N8" --samples 8 --out $out/families_best8_8
-      fe --models "$FLOW16" --shapes 16 --n "$N8" --samples 8 --out $out/families_best8_16
+      fe --models flow-8-soup --shapes 8 --n "$N8" --samples 8 --out $out/families_best8_8
+      fe --models flow-16-soup --shapes 16 --n "$N8" --samples 8 --out $out/families_best8_16
       fe --models flow-32 --shapes 32 --n "$N8" --samples 8 --out $out/families_best8_32
-      fe --models flow-48 flow-48-mix --shapes 48 --n "$N8" --samples 8 --out $out/families_best8_48 ;;
+      fe --models flow-48-soup --shapes 48 --n "$N8" --samples 8 --out $out/families_best8_48 ;;
     large)
-      for m in flow-48 flow-48-mix; do fe --models $m --shapes large --n 20 --out $out/families_large_$m; done ;;
+      fe --models flow-48 --shapes large --n 20 --out $out/families_large_flow-48 ;;
     figure)
-      python -m training.family_figure --threads "$T" --models flow-48 flow-48-mix --size 48 --n 2 \
+      python -m training.family_figure --threads "$T" --models flow-48 flow-48-soup flow-48-mix --size 48 --n 2 \
         --out $out/families_plans.png ;;
     page)
-      python -m training.family_report $out/families_served_{8,16,32,48,nonsquare}.json \
-        $out/families_flow-48-mix{,_nonsquare}.json $out/families_best8_{8,16,32,48}.json \
-        $out/families_large_flow-48{,-mix}.json --figure $out/families_plans.png --out $out/families.md ;;
+      python -m training.family_report $out/families_served_{8,16,32,48,nonsquare,nonsquare_soup}.json \
+        $out/families_flow-48-mix{,_nonsquare}.json $out/families_table1_flow-{8,16,48}-soup.json \
+        $out/families_best8_{8,16,32,48}.json \
+        $out/families_large_flow-48.json --figure $out/families_plans.png --out $out/families.md ;;
     *) echo "unknown part $part" >&2; exit 2 ;;
   esac
 done

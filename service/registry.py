@@ -3,7 +3,8 @@
 A card (written by ``training/export.py``) says the kind (flow / diff / cnn),
 the grid size and the sampler's step bounds.  Requests name a kind; the
 registry picks the smallest model of that kind whose grid fits the maze (of
-two at that grid, the one trained on the maze families, ``config.data.family``).
+two at that grid, the one trained on the maze families: ``config.data.family``,
+or a weight soup with such a member).
 A card with ``"default": false`` is served by name only (a model whose
 measured results did not earn it the default).
 Models trained with a reduced condition (``conditioning != "all"``, the
@@ -63,8 +64,7 @@ class LoadedModel:
     def general(self) -> bool:
         """Trained on the maze families (``training.family_data``), not only on
         Table 1's random fields: of two default models at one grid, the one chosen."""
-        data = (self.card.get("config") or {}).get("data") or {}
-        return bool(data.get("family"))
+        return any(bool(d.get("family")) for d in _datasets(self.card))
 
     @property
     def multiple(self) -> int:
@@ -106,15 +106,15 @@ class LoadedModel:
         return dict(card, default=self.is_default, trained_on=trained_on(self.card), runtime=self.runtime, **extra)
 
 
-def trained_on(card: dict) -> str:
-    """What data a model learned from, in words, from its card's ``config.data``
-    (an ensemble's from its first member's)."""
-    data = (card.get("config") or {}).get("data")
-    members = (card.get("ensemble") or {}).get("members") if isinstance(card.get("ensemble"), dict) else None
-    if data is None and members and isinstance(members[0], dict):
-        data = (members[0].get("config") or {}).get("data")
-    if not isinstance(data, dict):
-        return "unknown (the card records no dataset)"
+def _datasets(card: dict) -> list[dict]:
+    """The ``config.data`` of the card, and of each member of a weight soup (``training.soup``)."""
+    data = [(card.get("config") or {}).get("data")]
+    soup = (card.get("training") or {}).get("soup") if isinstance(card.get("training"), dict) else None
+    data += [(m.get("config") or {}).get("data") for m in soup or [] if isinstance(m, dict)]
+    return [d for d in data if isinstance(d, dict)]
+
+
+def _data_words(data: dict) -> str:
     size, n, seed = data.get("size"), data.get("n_train"), data.get("seed")
     family = data.get("family") or ""
     if family:
@@ -124,6 +124,23 @@ def trained_on(card: dict) -> str:
     lo, hi = data.get("density", (0.3, 0.3))
     dens = f"{lo:g}" if lo == hi else f"{lo:g}-{hi:g}"
     return f"random fields of density {dens} (the paper's Table 1): {n:,} train mazes of {size}x{size}, seed {seed}"
+
+
+def trained_on(card: dict) -> str:
+    """What data a model learned from, in words, from its card's ``config.data``
+    (an ensemble's from its first member's; a weight soup's from each member's)."""
+    soup = (card.get("training") or {}).get("soup") if isinstance(card.get("training"), dict) else None
+    if soup and all(isinstance(m, dict) and (m.get("config") or {}).get("data") for m in soup):
+        words = [_data_words(m["config"]["data"]) for m in soup]
+        parts = [f"{words.count(w)}/{len(words)} {w}" for w in dict.fromkeys(words)]
+        return "a weight soup (training.soup), its weights the mean of nets trained on: " + "; ".join(parts)
+    data = (card.get("config") or {}).get("data")
+    members = (card.get("ensemble") or {}).get("members") if isinstance(card.get("ensemble"), dict) else None
+    if data is None and members and isinstance(members[0], dict):
+        data = (members[0].get("config") or {}).get("data")
+    if not isinstance(data, dict):
+        return "unknown (the card records no dataset)"
+    return _data_words(data)
 
 
 def load_model(pt_path: Path, runtime: str = "torchscript", threads: int = 1,

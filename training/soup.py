@@ -11,11 +11,13 @@ their training histories, or a source the others trained on from) pay for it
 once, and each adds only what it spent after it.  A source that is already a
 member of another source (a soup of soups, or a soup and a net trained on from
 it) adds nothing: its run is inside that source's count.
-The checkpoint records every source under ``soup``, and its history ends with a
-row naming them and their (step, cpu_seconds), so a later soup can tell.
+The checkpoint records every source under ``soup`` (its path, sha256, step,
+CPU count and run config: a source given k times weighs k), and its history
+ends with a row naming them and their (step, cpu_seconds), so a later soup can tell.
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict
 from pathlib import Path
 
@@ -79,8 +81,10 @@ def soup(sources: list[Path]) -> dict:
             if not any(i != j and _fingerprint(p["step"], p["cpu_seconds"]) in c and not _descends(p, parts[j])
                        for j, c in enumerate(contains))]
     totals = {key: lineage_cost(paid, key) for key in ("cpu_seconds", "seconds")}
-    members = [{"source": str(s), "step": p["step"], "cpu_seconds": round(p["cpu_seconds"], 1)}
-               for s, p in zip(sources, parts)]
+    # each member as data: where it came from (path and sha256 of the file) and its run's config
+    members = [{"source": str(s), "sha256": hashlib.sha256(Path(s).read_bytes()).hexdigest(), "step": p["step"],
+                "cpu_seconds": round(p["cpu_seconds"], 1), "config": run}
+               for s, p, run in zip(sources, parts, runs)]
     history = prefix + [{"soup_of": [str(s) for s in sources],
                          "members": [{"step": m["step"], "cpu_seconds": m["cpu_seconds"]} for m in members],
                          "seconds": round(totals["seconds"], 1), "cpu_seconds": round(totals["cpu_seconds"], 1)}]

@@ -47,6 +47,12 @@ def test_card_matches_the_model(name, registry):
     elif suffix == "mix":  # a planner of the maze families' mixture (training.family_data)
         assert card["config"]["data"]["family"] == "mix" and card["conditioning"] == "all"
         assert m.general and m.is_default == (card.get("default", True) is not False)
+    elif suffix == "soup":  # a weight soup of a Table-1 net and its fine-tune on the families (training.soup)
+        members = card["training"]["soup"]
+        families = {m["config"]["data"].get("family", "") for m in members}
+        assert len(members) >= 2 and families == {"", "mix"} and card["conditioning"] == "all"
+        assert m.general and all(len(x["sha256"]) == 64 for x in members)
+        assert "weight soup" in registry.models[name].public_card()["trained_on"]
     else:
         assert card["conditioning"] == (suffix or "all")
     assert (STORE / f"{name}.pt").stat().st_size < 50 * 2**20

@@ -145,3 +145,18 @@ async def test_a_net_without_a_downsampling_factor_plans_its_own_grid_only(tmp_p
         by_name = await client.post("/plan", json={**rows, "model": "flow-8"})
     assert by_kind.status_code == by_name.status_code == 422
     assert "up to 8x8" in by_kind.json()["error"]["message"] and "8x8 grids only" in by_name.json()["error"]["message"]
+
+
+def test_a_weight_soup_says_what_each_member_learned_from_and_counts_as_general():
+    from service.registry import LoadedModel, trained_on
+    t1 = {"size": 16, "n_train": 10000, "seed": 0, "density": [0.3, 0.3]}
+    mix = {"size": 16, "n_train": 40000, "seed": 0, "family": "mix"}
+    card = {"name": "flow-16-soup", "config": {"data": t1},
+            "training": {"soup": [{"config": {"data": mix}}] + [{"config": {"data": t1}}] * 3}}
+    words = trained_on(card)
+    assert words.startswith("a weight soup") and "1/4 the maze families' mixture" in words
+    assert "3/4 random fields of density 0.3 (the paper's Table 1)" in words
+    m = LoadedModel("flow-16-soup", "flow", 16, card, module=None)
+    assert m.general
+    plain = LoadedModel("flow-16", "flow", 16, {**card, "training": {"soup": [{"config": {"data": t1}}] * 2}}, None)
+    assert not plain.general and trained_on({"config": {"data": t1}}).startswith("random fields")

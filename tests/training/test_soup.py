@@ -50,6 +50,18 @@ def test_soup_is_the_mean_and_counts_shared_compute_once(family):
     assert "opt" not in sd
 
 
+def test_members_are_recorded_as_data_and_a_repeated_source_weighs_more(family):
+    import hashlib
+    _, _, parent, kids = family
+    sd = soup([kids[0], kids[0], kids[1]])
+    a, b = _load(kids[0])["ema"]["stem.weight"].double(), _load(kids[1])["ema"]["stem.weight"].double()
+    assert torch.allclose(sd["ema"]["stem.weight"].double(), (2 * a + b) / 3, atol=1e-6)
+    m = sd["soup"][0]
+    assert m["sha256"] == hashlib.sha256(kids[0].read_bytes()).hexdigest()
+    assert m["config"]["data"] == _load(kids[0])["config"]["data"] and m["config"]["train"]["seed"] == 1
+    assert sd["soup"][2]["config"]["train"]["seed"] == 2
+
+
 def test_soup_exports_with_its_sources_on_the_card_and_trains_on(family, tmp_path):
     root, data_dir, parent, kids = family
     out = tmp_path / "soup" / "last.pt"
