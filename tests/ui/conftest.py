@@ -48,7 +48,7 @@ def base_url(ui_store):
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
-    app = create_app(settings(ui_store))
+    app = create_app(settings(ui_store, max_grid=16))  # the service refuses what the page offers no more of: 16, its largest model
     server = uvicorn.Server(uvicorn.Config(app, lifespan="on", log_level="warning", access_log=False))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
