@@ -34,6 +34,20 @@ def test_every_kind_and_size_is_committed(registry):
     assert sorted(registry.models) == sorted(NAMES + [f"{n}-unguided" for n in guided])
 
 
+def test_the_model_a_kind_gets_is_unambiguous(registry):
+    """At each kind and grid, one default model is the one `choose` takes: no two
+    defaults tie on (grid, trained on the families)."""
+    seen = {}
+    for m in registry.models.values():
+        if m.is_default:
+            key = (m.kind, m.grid_size, m.general)
+            assert key not in seen, f"{m.name} and {seen[key]} are both defaults of {key}"
+            seen[key] = m.name
+    assert registry.choose("flow", 40, 48).name == "flow-48-soup"
+    assert registry.choose("flow", 4, 60).name == "flow-48-soup"  # larger than every grid: the largest
+    assert registry.choose("flow", 12, 16).name == "flow-16-soup" and registry.choose("flow", 8, 8).name == "flow-8-soup"
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_card_matches_the_model(name, registry):
     m = registry.models[name]
