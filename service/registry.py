@@ -235,12 +235,12 @@ class Registry:
             raise ServiceError(422, "unknown_model", f"model {model!r} is not loaded; choose one of {kinds}", "model")
         fitting = [m for m in candidates if m.grid_size >= need]
         if not fitting:  # larger than every grid: the largest convolutional net, at the maze's size
-            largest = max(m.grid_size for m in candidates if m.convolutional) if any(
-                m.convolutional for m in candidates) else None
-            if largest is None:
+            conv = [m for m in candidates if m.convolutional]
+            if not conv:
                 sizes = sorted(m.grid_size for m in candidates)
                 raise ServiceError(422, "maze_too_large", f"maze is {height}x{width}; {model} models support "
                                    f"grids up to {sizes[-1]}x{sizes[-1]} (sizes {sizes})", "maze")
-            fitting = [m for m in candidates if m.grid_size == largest and m.convolutional]
+            largest = max(m.grid_size for m in conv)
+            fitting = [m for m in conv if m.grid_size == largest]
         # the smallest grid; at equal grids a planner of every maze (trained on the families) first
         return min(fitting, key=lambda m: (m.grid_size, not m.general))
