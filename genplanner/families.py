@@ -304,13 +304,18 @@ def sample_maze(family: str, height: int, width: int, rng: np.random.Generator,
 
 
 def sample_maze_route(family: str, height: int, width: int, rng: np.random.Generator,
-                      min_length: int = 1, tries: int = 200) -> tuple[Maze, list[tuple[int, int]]]:
-    """:func:`sample_maze` and the maze's A* route (the training target)."""
+                      min_length: int = 1, tries: int = 200, density: float | None = None
+                      ) -> tuple[Maze, list[tuple[int, int]]]:
+    """:func:`sample_maze` and the maze's A* route (the training target).
+    ``density`` fixes a random field's wall density (Table 1's mazes: 0.3)."""
     check_family(family, height, width)
+    if density is not None and family != "random":
+        raise ValueError(f"only random fields take a density, not {family}")
     if min_length > longest_route(height, width):
         raise ValueError(f"no {height}x{width} maze has a route of {min_length} moves")
     for _ in range(tries):
-        walls = GENERATORS[family](height, width, rng)
+        walls = (GENERATORS[family](height, width, rng) if density is None
+                 else random_field(height, width, rng, density))
         free = np.flatnonzero(~walls)
         for _ in range(8):  # a few start/goal draws per wall layout
             if len(free) < 2:

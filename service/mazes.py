@@ -53,7 +53,7 @@ async def random_maze(
         height: Annotated[int, Query(ge=1, description="rows, at most the largest maze served (GENPLANNER_MAX_GRID)")],
         width: Annotated[int, Query(ge=1, description="columns, at most the largest maze served (GENPLANNER_MAX_GRID)")],
         seed: Annotated[int | None, Query(ge=0, le=2**63 - 1, description="same seed, same maze")] = None):
-    largest = planner.max_grid or max(m.grid_size for m in planner.registry.models.values())
+    largest = planner.largest_side
     for name, side in (("height", height), ("width", width)):
         if side > largest:
             raise ServiceError(422, "invalid_request",

@@ -86,6 +86,11 @@ class Planner:
         self.max_steps, self.max_samples, self.canvas = max_steps, max_samples, canvas
         self.max_grid = max_grid  # largest maze side (None: the largest model's grid, or its convolutional reach)
 
+    @property
+    def largest_side(self) -> int:
+        """The largest maze side planned: GENPLANNER_MAX_GRID, else the largest model's grid."""
+        return self.max_grid or max((m.grid_size for m in self.registry.models.values()), default=0)
+
     def prepare(self, maze: Maze, model: str = "flow", steps: int | None = None, samples: int = 1,
                 seed: int | None = None, return_trajectory: bool = False,
                 return_candidates: bool = False, early_stop: bool = False) -> PlanJob:

@@ -156,10 +156,12 @@ async def ready(request: Request):
     raise ServiceError(503, "not_ready", reason, headers={"Retry-After": "1"})
 
 
-@router.get("/models", summary="Loaded models and their cards")
+@router.get("/models", summary="Loaded models and their cards, and the largest maze side planned")
 async def models(request: Request):
     registry = getattr(request.app.state, "registry", None)
-    return {"models": [] if registry is None else [m.public_card() for m in registry.models.values()]}
+    planner = getattr(request.app.state, "planner", None)
+    return {"models": [] if registry is None else [m.public_card() for m in registry.models.values()],
+            "max_side": None if planner is None or registry is None else planner.largest_side}
 
 
 @router.get("/metrics", summary="Prometheus metrics", response_class=Response)

@@ -9,7 +9,7 @@ start and goal from its free cells with a route of at least
 size x size canvas, the rest walls (how the service pads a smaller maze), so
 the arrays have the layout of :func:`training.data.generate_split`; ``height``
 and ``width`` say the maze's own shape and ``family`` its family's index in
-:data:`genplanner.families.FAMILIES`.
+:data:`genplanner.families.FAMILIES` (-1: a Table-1 maze of ``mix+table1``).
 
 Reproducible like Table 1's data: chunk k of a split is seeded by
 ``SeedSequence([seed, split_id, k, 65])``, so the bytes do not depend on the
@@ -28,9 +28,16 @@ MIX: dict[str, float] = {
     "random": 3.0, "open": 1.0, "dfs": 2.0, "kruskal": 1.5, "prim": 1.5, "wilson": 1.5,
     "braid": 1.5, "percolation": 2.0, "rooms": 2.0, "caves": 1.0, "blocks": 1.0,
 }
+# Table 1's own mazes (random fields of density 0.3 at the full canvas, Table 1's
+# route floor) as a member of a mixture, so a net trained on it keeps them.
+TABLE1_MEMBER = "table1"
+MIXTURES: dict[str, dict[str, float]] = {
+    "mix": MIX,
+    "mix+table1": {**MIX, TABLE1_MEMBER: sum(MIX.values()) / 2},  # a third of the rows
+}
 # Table 1's route floors (moves) by grid side, applied to a maze's longer side
 FLOORS = ((48, 20), (32, 10), (16, 5), (1, 1))
-MIX_TAG = "mix"  # DataConfig.family of the mixture; a family's own name gives that family alone
+MIX_TAG = "mix"  # DataConfig.family of a mixture (a key of MIXTURES); a family's own name gives that family alone
 
 
 def route_floor(height: int, width: int) -> int:
@@ -50,20 +57,27 @@ def draw_shape(size: int, family: str, rng: np.random.Generator) -> tuple[int, i
 
 
 def check_family_tag(tag: str) -> None:
-    if tag != MIX_TAG and tag not in FAMILIES:
-        raise ValueError(f"unknown data family {tag!r}; choose {MIX_TAG} or one of {', '.join(FAMILIES)}")
+    if tag not in MIXTURES and tag not in FAMILIES:
+        raise ValueError(f"unknown data family {tag!r}; choose {' or '.join(MIXTURES)} or one of {', '.join(FAMILIES)}")
 
 
 def family_chunk(size: int, n: int, tag: str, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """n mazes of the mixture (tag ``mix``) or of one family, on a size x size canvas."""
+    """n mazes of a mixture (tag ``mix`` or ``mix+table1``) or of one family,
+    on a size x size canvas."""
     check_family_tag(tag)
-    names = list(MIX)
-    p = np.array([MIX[k] for k in names])
+    mixture = MIXTURES.get(tag, {tag: 1.0})
+    names = list(mixture)
+    p = np.array([mixture[k] for k in names])
     p = p / p.sum()
     out = {k: np.zeros((n, size, size), np.uint8) for k in ("walls", "start", "goal", "path")}
     meta = {k: np.zeros(n, np.int32) for k in ("length", "height", "width", "family")}
     for i in range(n):
-        fam = names[int(rng.choice(len(names), p=p))] if tag == MIX_TAG else tag
+        fam = names[int(rng.choice(len(names), p=p))] if len(names) > 1 else names[0]
+        if fam == TABLE1_MEMBER:  # Table 1's kind: full canvas, density 0.3
+            maze, route = sample_maze_route("random", size, size, rng, min_length=route_floor(size, size),
+                                            tries=1000, density=0.3)
+            put(out, meta, i, maze, route, TABLE1_MEMBER)
+            continue
         while True:  # a shape the family cannot fill (caves 2 cells wide) is drawn again
             h, w = draw_shape(size, fam, rng)
             try:
@@ -84,7 +98,7 @@ def put(out: dict, meta: dict, i: int, maze, route, family: str) -> None:
     out["goal"][i][maze.goal] = 1
     out["path"][i][:h, :w] = route_mask(route, (h, w))
     meta["length"][i], meta["height"][i], meta["width"][i] = len(route) - 1, h, w
-    meta["family"][i] = FAMILIES.index(family)
+    meta["family"][i] = -1 if family == TABLE1_MEMBER else FAMILIES.index(family)
 
 
 def family_eval_split(family: str, height: int, width: int, n: int, seed: int,

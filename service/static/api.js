@@ -27,8 +27,9 @@ async function call(path, init = {}) {
   throw new ApiError(body?.error ?? { status: res.status, type: "http", field: null, message: `HTTP ${res.status}` });
 }
 
+// {models: [card, ...], max_side: the largest maze side the service plans}
 export async function models() {
-  return (await (await call("../models")).json()).models;
+  return (await call("../models")).json();
 }
 
 export async function families() {

@@ -14,7 +14,7 @@ const canvas = $("maze");
 const state = {
   grid: Grid.empty(16, 16),
   cursor: [0, 0],
-  maxSide: 48, // replaced by the largest served grid once /models answers
+  maxSide: 48, // replaced by the largest maze side served (/models max_side) once it answers
   source: null, // {png: File} while the maze on screen is an uploaded PNG's, until it is edited
   shown: null, // {body, query, source} of the plan on screen
   stroke: null, // the mode a pointer drag draws
@@ -299,8 +299,8 @@ function clearErrors() {
 async function start() {
   redraw();
   try {
-    const [cards, names] = await Promise.all([api.models(), api.families()]);
-    fillModels(cards);
+    const [listed, names] = await Promise.all([api.models(), api.families()]);
+    fillModels(listed.models, listed.max_side);
     $("families").replaceChildren(...names.map((name) => {
       const button = document.createElement("button");
       button.type = "button";
@@ -314,15 +314,18 @@ async function start() {
   }
 }
 
-function fillModels(cards) {
+function fillModels(cards, maxSide) {
   if (!cards.length) {
     showError("The service has no models loaded: planning will fail until it has.", null);
     return;
   }
-  state.maxSide = Math.max(...cards.map((card) => card.grid_size));
+  const grid = Math.max(...cards.map((card) => card.grid_size));
+  state.maxSide = maxSide ?? grid;
   for (const name of ["height", "width"]) $(name).max = state.maxSide;
   const n = state.maxSide;
-  $("max-side").textContent = `Sides 1 to ${n}: the largest model plans ${n}×${n}.`;
+  $("max-side").textContent = n > grid
+    ? `Sides 1 to ${n}: the largest model plans ${grid}×${grid}, larger mazes run on it at their own size.`
+    : `Sides 1 to ${n}: the largest model plans ${n}×${n}.`;
   const kinds = [...new Set(cards.filter((card) => card.default).map((card) => card.kind))];
   const byKind = kinds.map((kind) => new Option(`${kind} (smallest that fits)`, kind));
   const group = document.createElement("optgroup");

@@ -138,10 +138,12 @@ async def test_health_ready_models_docs(store):
     async with client_for(app) as client:
         for path in ("/healthz", "/v2/health/live", "/readyz", "/v2/health/ready", "/docs"):
             assert (await client.get(path)).status_code == 200, path
-        cards = (await client.get("/models")).json()["models"]
+        listed = (await client.get("/models")).json()
+        cards = listed["models"]
         spec = (await client.get("/openapi.json")).json()
     assert {c["name"] for c in cards} >= {"flow-8", "diff-8", "cnn-8", "flow-8-walls"}
     assert all("history" not in c["training"] for c in cards)
+    assert listed["max_side"] == settings(store).max_grid  # GENPLANNER_MAX_GRID: mazes past every grid run convolutionally
     op = spec["paths"]["/plan"]["post"]
     assert set(op["requestBody"]["content"]) == {"application/json", "image/png", "multipart/form-data"}
     steps = next(p for p in op["parameters"] if p["name"] == "steps")

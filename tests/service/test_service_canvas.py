@@ -130,6 +130,8 @@ async def test_a_maze_past_the_largest_served_side_is_refused_with_the_setting_n
         r = await client.post("/plan", json={"maze": {"grid": ["S" + "." * 21, "." * 21 + "G"]}})
         ok = await client.post("/plan", json={"maze": {"grid": ["S" + "." * 19, "." * 19 + "G"]}})
         random = await client.get("/mazes/random", params={"family": "open", "height": 21, "width": 4})
+        listed = (await client.get("/models")).json()
+    assert listed["max_side"] == 20 and max(c["grid_size"] for c in listed["models"]) == 16  # what the page offers
     assert r.status_code == 422 and r.json()["error"]["type"] == "maze_too_large"
     assert "GENPLANNER_MAX_GRID" in r.json()["error"]["message"] and "20x20" in r.json()["error"]["message"]
     assert ok.status_code == 200 and ok.json()["canvas"] == 20

@@ -52,3 +52,23 @@ def test_eval_split_is_fixed_and_unpadded_by_default():
     assert c["walls"].shape == (6, 24, 24) and np.array_equal(c["walls"][:, :15, :21], a["walls"])
     with pytest.raises(ValueError, match="does not fit"):
         family_eval_split("dfs", 15, 21, 1, seed=0, canvas=16)
+
+
+def test_mixture_with_table1_keeps_a_third_of_table1_mazes():
+    d = family_chunk(16, 300, "mix+table1", np.random.default_rng(4))
+    t1 = d["family"] == -1  # Table 1's rows: full canvas, density 0.3, its route floor
+    assert 0.22 < t1.mean() < 0.45
+    assert (d["height"][t1] == 16).all() and (d["width"][t1] == 16).all()
+    assert abs(d["walls"][t1].mean() - 0.3) < 0.02
+    assert (d["length"][t1] >= route_floor(16, 16)).all()
+    assert set(d["family"][~t1]) == set(range(len(FAMILIES)))  # and every family besides
+    a, b = family_chunk(16, 30, "mix", np.random.default_rng(5)), family_chunk(16, 30, "mix", np.random.default_rng(5))
+    assert all(np.array_equal(a[k], b[k]) for k in a) and (a["family"] >= 0).all()
+
+
+def test_only_random_fields_take_a_density():
+    from genplanner.families import sample_maze_route
+    maze, _ = sample_maze_route("random", 16, 16, np.random.default_rng(0), density=0.3)
+    assert maze.walls.shape == (16, 16)
+    with pytest.raises(ValueError, match="only random fields"):
+        sample_maze_route("dfs", 15, 15, np.random.default_rng(0), density=0.3)

@@ -230,7 +230,10 @@ def test_a_random_maze_is_the_api_maze_for_its_seed(driver, base_url):
     maze = codec.parse_walls(r.json()["maze"])
     assert pixels(driver, "maze", 9, 11) == maze_colours(codec.format_grid(maze))
 
-    set_value(driver, "height", 17)  # the largest served grid is 16
+    max_side = httpx.get(base_url + "/models").json()["max_side"]  # GENPLANNER_MAX_GRID, here 16
+    assert driver.find_element(By.ID, "height").get_attribute("max") == str(max_side) == "16"
+    assert text(driver, "max-side") == "Sides 1 to 16: the largest model plans 16×16."
+    set_value(driver, "height", 17)  # past the largest side served
     driver.find_element(By.CSS_SELECTOR, "#families button[aria-label='Random dfs maze']").click()
     wait(driver, lambda d: text(d, "err-height"))
     r = httpx.get(base_url + "/mazes/random", params=dict(family="dfs", height=17, width=11, seed=1))
