@@ -118,7 +118,9 @@ def _data_words(data: dict) -> str:
     size, n, seed = data.get("size"), data.get("n_train"), data.get("seed")
     family = data.get("family") or ""
     if family:
-        what = "the maze families' mixture" if family == "mix" else f"{family} mazes"
+        what = {"mix": "the maze families' mixture",
+                "mix+table1": "the maze families' mixture, a third of it Table 1's random fields of density 0.3",
+                }.get(family, f"{family} mazes")
         return (f"{what} (genplanner.families, training.family_data): {n:,} train mazes of sides up to {size}, "
                 f"padded to {size}x{size}, seed {seed}")
     lo, hi = data.get("density", (0.3, 0.3))

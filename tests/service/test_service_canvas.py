@@ -162,3 +162,11 @@ def test_a_weight_soup_says_what_each_member_learned_from_and_counts_as_general(
     assert m.general
     plain = LoadedModel("flow-16", "flow", 16, {**card, "training": {"soup": [{"config": {"data": t1}}] * 2}}, None)
     assert not plain.general and trained_on({"config": {"data": t1}}).startswith("random fields")
+
+
+def test_a_net_of_the_mixture_with_table1_says_so_and_is_general():
+    from service.registry import LoadedModel, trained_on
+    data = {"size": 16, "n_train": 40000, "seed": 0, "family": "mix+table1"}
+    words = trained_on({"config": {"data": data}})
+    assert words.startswith("the maze families' mixture, a third of it Table 1's random fields") and "40,000" in words
+    assert LoadedModel("flow-16-all", "flow", 16, {"config": {"data": data}}, module=None).general
