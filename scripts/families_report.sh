@@ -5,7 +5,9 @@
 #            picks for a maze of that size (the smallest grid that holds it; at
 #            one grid a model trained on the families first), K = 1
 #   nonsquare  the same on the non-square shapes (5x44 48x17 24x48 31x40: the 48 models)
+#   small    non-square shapes the 8, 16 and 32 nets plan (5x8 8x6 7x8; 5x14 16x9 12x16; 9x30 32x17 20x32)
 #   mix      flow-48-mix (served by name) at every size, K = 1
+#            (flow-16-all and flow-32-all, also served by name, are in served and small)
 #   table1   the served soups on the first 1,000 mazes of Table 1's eval split (250 at 8)
 #   best8    verified best-of-8 of the served flow defaults
 #   large    the Table-1 48 net on 96x96 and 128x128 mazes (report only)
@@ -14,23 +16,28 @@
 # N (default 30) mazes per cell, N_NS (default 20) on the non-square shapes,
 # N8 (default 10) for best-of-8; THREADS (default 1) torch threads per process.
 # The served flow defaults at 8, 16 and 48 are the weight soups flow-8-soup, flow-16-soup
-# and flow-48-soup; the Table-1 nets flow-8, flow-16 and flow-48 are measured beside them.
+# and flow-48-soup; the Table-1 nets flow-8, flow-16 and flow-48 are measured beside them,
+# and so are the nets trained on the mixture with Table 1's mazes (flow-16-all, flow-32-all).
 set -eu
 N=${N:-30}; N_NS=${N_NS:-20}; N8=${N8:-10}; T=${THREADS:-1}
 out=docs/results
 fe() { python -m training.family_eval --threads "$T" --families table1 random open dfs kruskal prim wilson braid \
   percolation rooms caves blocks "$@"; }
-parts=${*:-served nonsquare mix table1 best8 large figure page}
+parts=${*:-served nonsquare small mix table1 best8 large figure page}
 for part in $parts; do
   case $part in
     served)
       fe --models flow-8-soup flow-8 cnn-8 diff-8 --shapes 8 --n "$N" --out $out/families_served_8
-      fe --models flow-16-soup flow-16 cnn-16 diff-16 --shapes 16 --n "$N" --out $out/families_served_16
-      fe --models flow-32 cnn-32 diff-32 --shapes 32 --n "$N" --out $out/families_served_32
+      fe --models flow-16-soup flow-16-all flow-16 cnn-16 diff-16 --shapes 16 --n "$N" --out $out/families_served_16
+      fe --models flow-32 flow-32-all cnn-32 diff-32 --shapes 32 --n "$N" --out $out/families_served_32
       fe --models flow-48-soup flow-48 cnn-48 diff-48 --shapes 48 --n "$N" --out $out/families_served_48 ;;
     nonsquare)
       fe --models flow-48 cnn-48 diff-48 --shapes nonsquare --n "$N_NS" --out $out/families_served_nonsquare
       fe --models flow-48-soup --shapes nonsquare --n "$N_NS" --out $out/families_served_nonsquare_soup ;;
+    small)
+      fe --models flow-8-soup flow-8 --shapes 5x8 8x6 7x8 --n "$N_NS" --out $out/families_served_small_8
+      fe --models flow-16-soup flow-16-all flow-16 --shapes 5x14 16x9 12x16 --n "$N_NS" --out $out/families_served_small_16
+      fe --models flow-32 flow-32-all --shapes 9x30 32x17 20x32 --n "$N_NS" --out $out/families_served_small_32 ;;
     mix)
       fe --models flow-48-mix --shapes square --n "$N" --out $out/families_flow-48-mix
       fe --models flow-48-mix --shapes nonsquare --n "$N_NS" --out $out/families_flow-48-mix_nonsquare ;;
@@ -51,6 +58,7 @@ for part in $parts; do
         --out $out/families_plans.png ;;
     page)
       python -m training.family_report $out/families_served_{8,16,32,48,nonsquare,nonsquare_soup}.json \
+        $out/families_served_small_{8,16,32}.json \
         $out/families_flow-48-mix{,_nonsquare}.json $out/families_table1_flow-{8,16,48}-soup.json \
         $out/families_best8_{8,16,32,48}.json \
         $out/families_large_flow-48.json --figure $out/families_plans.png --out $out/families.md ;;

@@ -58,13 +58,15 @@ def test_card_matches_the_model(name, registry):
     if card.get("one_step"):  # a one-step student (training.onestep): KIND-SIZE-1step, one step only
         assert suffix == "1step" and card["conditioning"] == "all" and not m.is_default
         assert card["default_steps"] == card["max_steps"] == m.max_steps == 1 and card["eval"]["steps"] == 1
-    elif suffix == "mix":  # a planner of the maze families' mixture (training.family_data)
-        assert card["config"]["data"]["family"] == "mix" and card["conditioning"] == "all"
+    elif suffix in ("mix", "all"):  # a planner of a mixture of the maze families (training.family_data)
+        mixture = {"mix": "mix", "all": "mix+table1"}[suffix]  # -all: a third of it Table 1's mazes
+        assert card["config"]["data"]["family"] == mixture and card["conditioning"] == "all"
         assert m.general and m.is_default == (card.get("default", True) is not False)
     elif suffix == "soup":  # a weight soup of a Table-1 net and its fine-tune on the families (training.soup)
         members = card["training"]["soup"]
         families = {m["config"]["data"].get("family", "") for m in members}
-        assert len(members) >= 2 and families == {"", "mix"} and card["conditioning"] == "all"
+        assert len(members) >= 2 and card["conditioning"] == "all"
+        assert families in ({"", "mix"}, {"", "mix+table1"})  # a Table-1 net and one of a mixture
         assert m.general and all(len(x["sha256"]) == 64 for x in members)
         assert "weight soup" in registry.models[name].public_card()["trained_on"]
     else:
