@@ -6,7 +6,10 @@ registry picks the smallest model of that kind whose grid fits the maze (of
 two at that grid, the one trained on the maze families: ``config.data.family``,
 or a weight soup with such a member).
 A card with ``"default": false`` is served by name only (a model whose
-measured results did not earn it the default).
+measured results did not earn it the default); one that also says
+``"serves": "padded"`` is chosen by kind for the mazes smaller than its grid
+(in either side), where it measured better than the default, while the default
+keeps the full-grid mazes.
 Models trained with a reduced condition (``conditioning != "all"``, the
 ablations) and one-step students (``one_step`` in the card, trained at t = 1
 only: ``training.onestep``) are loaded and may be asked for by name, but are
@@ -245,4 +248,10 @@ class Registry:
             largest = max(m.grid_size for m in conv)
             fitting = [m for m in conv if m.grid_size == largest]
         # the smallest grid; at equal grids a planner of every maze (trained on the families) first
-        return min(fitting, key=lambda m: (m.grid_size, not m.general))
+        chosen = min(fitting, key=lambda m: (m.grid_size, not m.general))
+        if (height, width) != (chosen.grid_size, chosen.grid_size):  # padded: a model that serves those instead
+            padded = [m for m in self.models.values() if m.kind == model and m.grid_size == chosen.grid_size
+                      and m.card.get("serves") == "padded" and m.card.get("conditioning", "all") == "all"]
+            if padded:
+                return min(padded, key=lambda m: m.name)
+        return chosen

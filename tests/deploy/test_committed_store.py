@@ -46,6 +46,9 @@ def test_the_model_a_kind_gets_is_unambiguous(registry):
     assert registry.choose("flow", 40, 48).name == "flow-48-soup"
     assert registry.choose("flow", 4, 60).name == "flow-48-soup"  # larger than every grid: the largest
     assert registry.choose("flow", 12, 16).name == "flow-16-soup" and registry.choose("flow", 8, 8).name == "flow-8-soup"
+    # at 32 the Table-1 ensemble keeps full 32x32 mazes; flow-32-all ("serves": "padded") the smaller ones
+    assert registry.choose("flow", 32, 32).name == "flow-32"
+    assert {registry.choose("flow", *shape).name for shape in ((9, 30), (32, 17), (20, 20))} == {"flow-32-all"}
 
 
 @pytest.mark.parametrize("name", NAMES)

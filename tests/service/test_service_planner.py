@@ -187,3 +187,18 @@ async def test_same_seed_same_answer_and_seeds_differ(store, planner_for):
     assert np.array_equal(a.mask, b.mask) and a.metrics == b.metrics
     assert p.prepare(MAZE).seed != p.prepare(MAZE).seed  # drawn when not given
     assert c.job.seed == 12
+
+
+def test_a_model_that_serves_padded_mazes_takes_those_and_the_default_keeps_full_ones():
+    from service.registry import LoadedModel, Registry
+    unet = {"model": {"channel_mults": [1, 2, 4, 8]}}
+    table1 = LoadedModel("flow-32", "flow", 32, {"config": unet}, module=None)
+    padded = LoadedModel("flow-32-all", "flow", 32, {"config": unet, "default": False, "serves": "padded"}, None)
+    small = LoadedModel("flow-16", "flow", 16, {"config": unet}, module=None)
+    reg = Registry([table1, padded, small])
+    assert reg.choose("flow", 32, 32).name == "flow-32"
+    assert [reg.choose("flow", *s).name for s in ((9, 30), (32, 17), (20, 20))] == ["flow-32-all"] * 3
+    assert reg.choose("flow", 16, 16).name == "flow-16" and reg.choose("flow", 12, 16).name == "flow-16"
+    assert reg.choose("flow-32-all", 32, 32).name == "flow-32-all"  # by name, any shape
+    no_padded = Registry([table1, small])
+    assert no_padded.choose("flow", 9, 30).name == "flow-32"
