@@ -249,7 +249,7 @@ class Registry:
             fitting = [m for m in conv if m.grid_size == largest]
         # the smallest grid; at equal grids a planner of every maze (trained on the families) first
         chosen = min(fitting, key=lambda m: (m.grid_size, not m.general))
-        if (height, width) != (chosen.grid_size, chosen.grid_size):  # padded: a model that serves those instead
+        if need <= chosen.grid_size and (height, width) != (chosen.grid_size, chosen.grid_size):  # padded
             padded = [m for m in self.models.values() if m.kind == model and m.grid_size == chosen.grid_size
                       and m.card.get("serves") == "padded" and m.card.get("conditioning", "all") == "all"]
             if padded:
