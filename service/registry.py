@@ -123,6 +123,7 @@ def _data_words(data: dict) -> str:
     if family:
         what = {"mix": "the maze families' mixture",
                 "mix+table1": "the maze families' mixture, a third of it Table 1's random fields of density 0.3",
+                "mix+2table1": "the maze families' mixture, half of it Table 1's random fields of density 0.3",
                 }.get(family, f"{family} mazes")
         return (f"{what} (genplanner.families, training.family_data): {n:,} train mazes of sides up to {size}, "
                 f"padded to {size}x{size}, seed {seed}")

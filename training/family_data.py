@@ -9,7 +9,7 @@ start and goal from its free cells with a route of at least
 size x size canvas, the rest walls (how the service pads a smaller maze), so
 the arrays have the layout of :func:`training.data.generate_split`; ``height``
 and ``width`` say the maze's own shape and ``family`` its family's index in
-:data:`genplanner.families.FAMILIES` (-1: a Table-1 maze of ``mix+table1``).
+:data:`genplanner.families.FAMILIES` (-1: a Table-1 maze of ``mix+table1`` or ``mix+2table1``).
 
 Reproducible like Table 1's data: chunk k of a split is seeded by
 ``SeedSequence([seed, split_id, k, 65])``, so the bytes do not depend on the
@@ -34,6 +34,7 @@ TABLE1_MEMBER = "table1"
 MIXTURES: dict[str, dict[str, float]] = {
     "mix": MIX,
     "mix+table1": {**MIX, TABLE1_MEMBER: sum(MIX.values()) / 2},  # a third of the rows
+    "mix+2table1": {**MIX, TABLE1_MEMBER: sum(MIX.values())},  # half the rows
 }
 # Table 1's route floors (moves) by grid side, applied to a maze's longer side
 FLOORS = ((48, 20), (32, 10), (16, 5), (1, 1))
@@ -62,7 +63,7 @@ def check_family_tag(tag: str) -> None:
 
 
 def family_chunk(size: int, n: int, tag: str, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """n mazes of a mixture (tag ``mix`` or ``mix+table1``) or of one family,
+    """n mazes of a mixture (tag ``mix``, ``mix+table1`` or ``mix+2table1``) or of one family,
     on a size x size canvas."""
     check_family_tag(tag)
     mixture = MIXTURES.get(tag, {tag: 1.0})

@@ -62,6 +62,8 @@ def test_mixture_with_table1_keeps_a_third_of_table1_mazes():
     assert abs(d["walls"][t1].mean() - 0.3) < 0.02
     assert (d["length"][t1] >= route_floor(16, 16)).all()
     assert set(d["family"][~t1]) == set(range(len(FAMILIES)))  # and every family besides
+    half = family_chunk(16, 300, "mix+2table1", np.random.default_rng(4))["family"] == -1
+    assert 0.4 < half.mean() < 0.6  # mix+2table1: half of the rows Table 1's
     a, b = family_chunk(16, 30, "mix", np.random.default_rng(5)), family_chunk(16, 30, "mix", np.random.default_rng(5))
     assert all(np.array_equal(a[k], b[k]) for k in a) and (a["family"] >= 0).all()
 
