@@ -27,7 +27,7 @@ def _common(p: argparse.ArgumentParser, dataset: bool = True, mazes: bool = Fals
         p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
         if mazes:  # data and train: Table 1's generator at a density, or the maze families
             p.add_argument("--mazes", type=_mazes, default=("", (0.3, 0.3)), metavar="SPEC",
-                           help="table1[:P|:LO:HI], mix, mix+table1, mix+2table1, a family")
+                           help="table1[:P|:LO:HI], mix, mix+[2]table1, a family")
         else:
             p.add_argument("--density", type=parse_density, default=(0.3, 0.3), metavar="P",
                            help="wall probability, or lo:hi (default 0.3)")
@@ -35,9 +35,20 @@ def _common(p: argparse.ArgumentParser, dataset: bool = True, mazes: bool = Fals
 
 
 def _data_config(args, size: int):
-    """The dataset a data/train command names (--mazes): Table 1's, or the families' with Table 1's sizes."""
+    """The dataset a data/train command names (--mazes): Table 1's (sizes 8-48), or
+    the families' (Table 1's sizes and FAMILY_SIZES' larger ones, e.g. 64)."""
     from dataclasses import replace
+    from .data import DataConfig
+    from .family_data import DEFAULT_N_TRAIN, FAMILY_SIZES, route_floor
     family, density = args.mazes
+    if family and size not in TABLE1:
+        if size not in FAMILY_SIZES:
+            raise ValueError(f"no maze-family dataset of size {size}; choose one of {list(FAMILY_SIZES)}")
+        return DataConfig(size=size, n_train=args.n_train or DEFAULT_N_TRAIN, n_eval=500,
+                          min_length=route_floor(size, size), density=(0.0, 0.0), seed=args.seed, family=family)
+    if size not in TABLE1:
+        raise ValueError(f"no Table-1 dataset for size {size} (Table 1 has {sorted(TABLE1)}); "
+                         f"larger sizes are for the maze families (--mazes mix+table1)")
     cfg = table1_config(size, args.seed, density, args.n_train)
     if not family:
         return cfg
@@ -136,6 +147,19 @@ def _mazes(text: str) -> tuple[str, tuple[float, float]]:
     return name, (0.3, 0.3)
 
 
+def _size(text: str) -> int:
+    """A grid side any dataset has (Table 1's, or the families' larger ones); which
+    data a side takes is checked with --mazes (``_data_config``)."""
+    from .family_data import FAMILY_SIZES
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a grid side is an integer, got {text!r}") from None
+    if n not in FAMILY_SIZES:
+        raise argparse.ArgumentTypeError(f"invalid choice: {n} (choose from {', '.join(map(str, FAMILY_SIZES))})")
+    return n
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -161,7 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = verb("train", "train one model (docs/training.md)",
              usage="python -m training train --model KIND --size N [options]")
     t.add_argument("--model", choices=["flow", "diff", "cnn"], required=True)
-    t.add_argument("--size", type=int, choices=sorted(TABLE1), required=True)
+    t.add_argument("--size", type=_size, required=True, metavar="N",
+                   help="grid side: 8, 16, 32, 48; 64 for the families")
     t.add_argument("--steps", type=int, default=3000, metavar="N", help="total optimizer steps (default 3000)")
     t.add_argument("--batch-size", type=int, default=32, metavar="N", help="per process (default 32)")
     t.add_argument("--lr", type=_lr, default=(1e-3, 200, 0), metavar="LR[:WARM[:COOL]]",

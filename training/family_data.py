@@ -38,6 +38,10 @@ MIXTURES: dict[str, dict[str, float]] = {
 }
 # Table 1's route floors (moves) by grid side, applied to a maze's longer side
 FLOORS = ((48, 20), (32, 10), (16, 5), (1, 1))
+# Grid sides of the families' datasets: Table 1's and 64 (the size of common
+# learned-planner benchmarks); a multiple of 8, the U-Net's three halvings
+FAMILY_SIZES = (8, 16, 32, 48, 64)
+DEFAULT_N_TRAIN = 40_000  # train mazes of a families' dataset of a size Table 1 lacks
 MIX_TAG = "mix"  # DataConfig.family of a mixture (a key of MIXTURES); a family's own name gives that family alone
 
 

@@ -153,6 +153,15 @@ def test_mazes_on_train(run_train, flag, density, family, n_eval):
         (density, family, n_eval, 40, 3, 8)
 
 
+def test_size_64_is_for_the_maze_families(run_train, capsys):
+    data = run_train("--mazes", "mix+table1", size=64)[0].data  # no Table-1 dataset at 64: the families' defaults
+    assert (data.size, data.family, data.n_train, data.n_eval, data.min_length) == (64, "mix+table1", 40000, 500, 20)
+    assert run_train("--mazes", "dfs", "--n-train", "300", size=64)[0].data.n_train == 300
+    assert "no Table-1 dataset for size 64" in refused(capsys, "train", "--model", "flow", "--size", "64")
+    assert "invalid choice: 40" in refused(capsys, "train", "--model", "flow", "--size", "40", "--mazes", "mix")
+    assert "a grid side is an integer" in refused(capsys, "train", "--model", "flow", "--size", "big")
+
+
 def test_mazes_on_data(monkeypatch, capsys):
     made = []
 
