@@ -43,12 +43,14 @@ def test_the_model_a_kind_gets_is_unambiguous(registry):
             key = (m.kind, m.grid_size, m.general)
             assert key not in seen, f"{m.name} and {seen[key]} are both defaults of {key}"
             seen[key] = m.name
-    assert registry.choose("flow", 40, 48).name == "flow-48-soup"
-    assert registry.choose("flow", 4, 60).name == "flow-48-soup"  # larger than every grid: the largest
+    # at 48 the soup keeps full 48x48 mazes (Table 1's), flow-48-all ("serves": "padded") the smaller ones
+    assert registry.choose("flow", 48, 48).name == "flow-48-soup"
+    assert {registry.choose("flow", *shape).name for shape in ((40, 48), (47, 47), (5, 44))} == {"flow-48-all"}
+    assert registry.choose("flow", 4, 60).name == "flow-48-soup"  # larger than every grid: the largest default
     assert registry.choose("flow", 12, 16).name == "flow-16-soup" and registry.choose("flow", 8, 8).name == "flow-8-soup"
-    # at 32 the Table-1 ensemble keeps full 32x32 mazes; flow-32-all ("serves": "padded") the smaller ones
-    assert registry.choose("flow", 32, 32).name == "flow-32"
-    assert {registry.choose("flow", *shape).name for shape in ((9, 30), (32, 17), (20, 20))} == {"flow-32-all"}
+    # at 32 the net of the families with Table 1's mazes plans every maze; the Table-1 ensemble by name
+    assert {registry.choose("flow", *shape).name for shape in ((32, 32), (9, 30), (32, 17), (20, 20))} == {"flow-32-all"}
+    assert registry.choose("flow-32", 32, 32).name == "flow-32" and not registry.models["flow-32"].general
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -62,8 +64,8 @@ def test_card_matches_the_model(name, registry):
         assert suffix == "1step" and card["conditioning"] == "all" and not m.is_default
         assert card["default_steps"] == card["max_steps"] == m.max_steps == 1 and card["eval"]["steps"] == 1
     elif suffix in ("mix", "all"):  # a planner of a mixture of the maze families (training.family_data)
-        mixture = {"mix": "mix", "all": "mix+table1"}[suffix]  # -all: a third of it Table 1's mazes
-        assert card["config"]["data"]["family"] == mixture and card["conditioning"] == "all"
+        mixtures = {"mix": {"mix"}, "all": {"mix+table1", "mix+2table1"}}[suffix]  # -all: with Table 1's mazes
+        assert card["config"]["data"]["family"] in mixtures and card["conditioning"] == "all"
         assert m.general and m.is_default == (card.get("default", True) is not False)
     elif suffix == "soup":  # a weight soup of a Table-1 net and its fine-tune on the families (training.soup)
         members = card["training"]["soup"]
