@@ -55,30 +55,42 @@ GENERATORS = {
 
 def draw(name: str, r: int, n: int, seed: int = EVAL_SEED) -> dict[str, np.ndarray]:
     """n mazes of one generator on an r x r lattice, as the arrays of a held-out split."""
-    from maze_dataset import LatticeMazeGenerators
     gen, kw = GENERATORS[name]
     side = 2 * r + 1
     floor = route_floor(side, side)
     out = {k: np.zeros((n, side, side), np.uint8) for k in ("walls", "start", "goal", "path")}
     length = np.zeros(n, np.int32)
     for i in range(n):
-        s = zlib.crc32(f"{seed}:{name}:{r}:{i}".encode())
-        np.random.seed(s)
-        random.seed(s)
-        rng = np.random.default_rng(s)
-        walls = getattr(LatticeMazeGenerators, gen)(np.array([r, r]), **kw).as_pixels()[..., 0] == 0
-        cells = [(2 * a + 1, 2 * b + 1) for a in range(r) for b in range(r) if not walls[2 * a + 1, 2 * b + 1]]
-        for _ in range(1000):
-            a, b = rng.choice(len(cells), size=2, replace=False)
-            route = astar(walls, cells[a], cells[b])
-            if route is not None and len(route) - 1 >= floor:
+        for attempt in range(100):  # a maze with no such pair (a forkless DFS that ended early) is drawn again
+            walls, pair = _maze_and_pair(gen, kw, r, floor, f"{seed}:{name}:{r}:{i}" + (f":{attempt}" if attempt else ""))
+            if pair is not None:
                 break
         else:
-            raise RuntimeError(f"{name} r={r}: no start/goal pair with a route of {floor}+ moves")
+            raise RuntimeError(f"{name} r={r}: no maze with a start/goal pair of a {floor}+ move route")
+        (start, goal), route = pair
         out["walls"][i], length[i] = walls, len(route) - 1
-        out["start"][i][cells[a]] = out["goal"][i][cells[b]] = 1
+        out["start"][i][start] = out["goal"][i][goal] = 1
         out["path"][i] = route_mask(route, (side, side))
     return {**out, "length": length}
+
+
+def _maze_and_pair(gen: str, kw: dict, r: int, floor: int, key: str):
+    """One maze seeded by ``key`` and a (start, goal) pair of lattice cells with a
+    route of ``floor`` or more moves, with the route; the pair is None where 1,000
+    draws found none."""
+    from maze_dataset import LatticeMazeGenerators
+    s = zlib.crc32(key.encode())
+    np.random.seed(s)
+    random.seed(s)
+    rng = np.random.default_rng(s)
+    walls = getattr(LatticeMazeGenerators, gen)(np.array([r, r]), **kw).as_pixels()[..., 0] == 0
+    cells = [(2 * a + 1, 2 * b + 1) for a in range(r) for b in range(r) if not walls[2 * a + 1, 2 * b + 1]]
+    for _ in range(1000 if len(cells) >= 2 else 0):
+        a, b = rng.choice(len(cells), size=2, replace=False)
+        route = astar(walls, cells[a], cells[b])
+        if route is not None and len(route) - 1 >= floor:
+            return walls, ((cells[a], cells[b]), route)
+    return walls, None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -63,6 +63,22 @@ def test_draw_makes_a_held_out_split_of_the_packages_mazes(mde):
     assert not np.array_equal(mde.draw("dfs", 7, 4)["walls"], a["walls"])  # another generator, other seeds
 
 
+def test_a_maze_without_a_long_enough_route_is_drawn_again(mde, monkeypatch):
+    tiny = np.ones((47, 47), bool)
+    tiny[1, 1:4] = False  # two lattice cells, one move apart: under the floor of 10
+    real = mde.sys.modules["maze_dataset"].LatticeMazeGenerators.gen_dfs
+    n = {"calls": 0}
+
+    def sometimes_tiny(grid_shape, **kw):
+        n["calls"] += 1
+        return type("M", (), {"as_pixels": lambda self: np.repeat(np.where(tiny, 0, 255).astype(np.uint8)[..., None], 3, 2)})() \
+            if n["calls"] == 1 else real(grid_shape, **kw)
+
+    monkeypatch.setattr(mde.sys.modules["maze_dataset"].LatticeMazeGenerators, "gen_dfs", staticmethod(sometimes_tiny))
+    a = mde.draw("dfs", 23, 1)
+    assert n["calls"] == 2 and a["length"][0] >= 10 and a["walls"][0].mean() < 0.9
+
+
 def test_route_floor_is_kept(mde):
     from training.family_data import route_floor
     a = mde.draw("percolation", 23, 3)  # 47x47: the families' floor (10 moves below 48 a side)
