@@ -9,8 +9,8 @@
 #   mix      flow-48-mix (served by name) at every size, K = 1
 #            (flow-16-all and flow-32-all, also served by name, are in served and small)
 #   table1   the served soups on the first 1,000 mazes of Table 1's eval split (250 at 8)
-#   best8    verified best-of-8 of the served flow defaults
-#   large    the served 48 nets and the Table-1 48 net on 64x64, 96x96 and 128x128 mazes
+#   best8    verified best-of-8 of the served flow nets (at 48 flow-48-all, which plans the mazes below 48x48)
+#   large    the served 48 nets on 64x64 and 96x96 mazes, the Table-1 48 net on 96x96 and 128x128
 #            (report only: no 64 net yet; the service runs a larger maze on its largest net)
 #   mazedataset  the served defaults on the maze-dataset package's generators (another
 #            implementation; needs the package beside the project: MD_PYTHON, see the script)
@@ -57,8 +57,8 @@ for part in $parts; do
       fe --models flow-48-all --shapes 48 --n "$N8" --samples 8 --out $out/families_best8_48 ;;
     large)
       fe --models flow-48 --shapes large --n 20 --out $out/families_large_flow-48
-      fe --models flow-48-all --shapes 64 96 128 --n 20 --out $out/families_large_flow-48-all
-      fe --models flow-48-soup --shapes 64 96 128 --n 20 --out $out/families_large_flow-48-soup ;;
+      fe --models flow-48-all --shapes 64 96 --n 20 --out $out/families_large_flow-48-all
+      fe --models flow-48-soup --shapes 64 96 --n 20 --out $out/families_large_flow-48-soup ;;
     mazedataset)
       ${MD_PYTHON:-python} scripts/maze_dataset_eval.py --threads "$T" --models flow-8-soup:3 flow-16-soup:7 \
         flow-32-all:15 flow-48-all:23 --n 50 --out $out/maze_dataset_served ;;
