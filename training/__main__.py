@@ -11,6 +11,7 @@ import torch
 from genplanner import exported
 
 from .data import TABLE1, ensure_dataset, parse_density, table1_config
+from .family_data import FAMILY_SIZES
 from .objectives import DIFF_WEIGHTINGS
 from .onestep import LOSSES as ONESTEP_LOSSES
 from .onpolicy import LOSSES as ONPOLICY_LOSSES
@@ -39,11 +40,9 @@ def _data_config(args, size: int):
     the families' (Table 1's sizes and FAMILY_SIZES' larger ones, e.g. 64)."""
     from dataclasses import replace
     from .data import DataConfig
-    from .family_data import DEFAULT_N_TRAIN, FAMILY_SIZES, route_floor
+    from .family_data import DEFAULT_N_TRAIN, route_floor
     family, density = args.mazes
-    if family and size not in TABLE1:
-        if size not in FAMILY_SIZES:
-            raise ValueError(f"no maze-family dataset of size {size}; choose one of {list(FAMILY_SIZES)}")
+    if family and size not in TABLE1:  # a larger side of FAMILY_SIZES (--size's choices)
         return DataConfig(size=size, n_train=args.n_train or DEFAULT_N_TRAIN, n_eval=500,
                           min_length=route_floor(size, size), density=(0.0, 0.0), seed=args.seed, family=family)
     if size not in TABLE1:
@@ -147,19 +146,6 @@ def _mazes(text: str) -> tuple[str, tuple[float, float]]:
     return name, (0.3, 0.3)
 
 
-def _size(text: str) -> int:
-    """A grid side any dataset has (Table 1's, or the families' larger ones); which
-    data a side takes is checked with --mazes (``_data_config``)."""
-    from .family_data import FAMILY_SIZES
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"a grid side is an integer, got {text!r}") from None
-    if n not in FAMILY_SIZES:
-        raise argparse.ArgumentTypeError(f"invalid choice: {n} (choose from {', '.join(map(str, FAMILY_SIZES))})")
-    return n
-
-
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -178,14 +164,15 @@ def build_parser() -> argparse.ArgumentParser:
         return sub.add_parser(name, help=help, usage=usage, formatter_class=_fmt)
 
     d = verb("data", "generate (or check) the Table-1 datasets")
-    d.add_argument("--size", type=int, nargs="+", default=sorted(TABLE1), metavar="N", help="grid sizes (default all)")
+    d.add_argument("--size", type=int, nargs="+", choices=FAMILY_SIZES, default=sorted(TABLE1), metavar="N",
+                   help="grid sizes (default Table 1's)")
     d.add_argument("--n-train", type=int, default=None, metavar="N", help="train mazes (default: Table 1's)")
     _common(d, mazes=True)
 
     t = verb("train", "train one model (docs/training.md)",
              usage="python -m training train --model KIND --size N [options]")
     t.add_argument("--model", choices=["flow", "diff", "cnn"], required=True)
-    t.add_argument("--size", type=_size, required=True, metavar="N",
+    t.add_argument("--size", type=int, choices=FAMILY_SIZES, required=True, metavar="N",
                    help="grid side: 8, 16, 32, 48; 64 for the families")
     t.add_argument("--steps", type=int, default=3000, metavar="N", help="total optimizer steps (default 3000)")
     t.add_argument("--batch-size", type=int, default=32, metavar="N", help="per process (default 32)")

@@ -159,7 +159,8 @@ def test_size_64_is_for_the_maze_families(run_train, capsys):
     assert run_train("--mazes", "dfs", "--n-train", "300", size=64)[0].data.n_train == 300
     assert "no Table-1 dataset for size 64" in refused(capsys, "train", "--model", "flow", "--size", "64")
     assert "invalid choice: 40" in refused(capsys, "train", "--model", "flow", "--size", "40", "--mazes", "mix")
-    assert "a grid side is an integer" in refused(capsys, "train", "--model", "flow", "--size", "big")
+    assert "invalid int value: 'big'" in refused(capsys, "train", "--model", "flow", "--size", "big")
+    assert "invalid choice: 40" in refused(capsys, "data", "--size", "40", "--mazes", "mix")
 
 
 def test_mazes_on_data(monkeypatch, capsys):
