@@ -124,7 +124,8 @@ def _data_words(data: dict) -> str:
         what = {"mix": "the maze families' mixture",
                 "mix+table1": "the maze families' mixture, a third of it Table 1's random fields of density 0.3",
                 "mix+2table1": "the maze families' mixture, half of it Table 1's random fields of density 0.3",
-                }.get(family, f"{family} mazes")
+                }.get(family, f"the maze families' mixture with more rows of {family[4:].replace('+', ', ')} ({family})"
+                      if family.startswith("mix+") else f"{family} mazes")
         return (f"{what} (genplanner.families, training.family_data): {n:,} train mazes of sides up to {size}, "
                 f"padded to {size}x{size}, seed {seed}")
     lo, hi = data.get("density", (0.3, 0.3))

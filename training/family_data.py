@@ -9,13 +9,15 @@ start and goal from its free cells with a route of at least
 size x size canvas, the rest walls (how the service pads a smaller maze), so
 the arrays have the layout of :func:`training.data.generate_split`; ``height``
 and ``width`` say the maze's own shape and ``family`` its family's index in
-:data:`genplanner.families.FAMILIES` (-1: a Table-1 maze of ``mix+table1`` or ``mix+2table1``).
+:data:`genplanner.families.FAMILIES` (-1: a Table-1 maze of a mixture with a ``+table1`` term).
 
 Reproducible like Table 1's data: chunk k of a split is seeded by
 ``SeedSequence([seed, split_id, k, 65])``, so the bytes do not depend on the
 number of workers.
 """
 from __future__ import annotations
+
+import re
 
 import numpy as np
 
@@ -31,18 +33,38 @@ MIX: dict[str, float] = {
 # Table 1's own mazes (random fields of density 0.3 at the full canvas, Table 1's
 # route floor) as a member of a mixture, so a net trained on it keeps them.
 TABLE1_MEMBER = "table1"
-MIXTURES: dict[str, dict[str, float]] = {
-    "mix": MIX,
-    "mix+table1": {**MIX, TABLE1_MEMBER: sum(MIX.values()) / 2},  # a third of the rows
-    "mix+2table1": {**MIX, TABLE1_MEMBER: sum(MIX.values())},  # half the rows
-}
+MIX_TAG = "mix"  # DataConfig.family of a mixture; a family's own name gives that family alone
+EXTRA_UNIT = sum(MIX.values()) / 2  # the weight of one "+NAME" term: a third of the rows on top of MIX
+
+
+def mixture(tag: str) -> dict[str, float]:
+    """The family weights of a data tag: ``mix``, then any ``+[K]NAME`` terms, each
+    adding K x EXTRA_UNIT of weight to NAME (a family, or ``table1`` for Table 1's
+    mazes); or a family's own name alone.  ``mix+table1``: a third of the rows Table
+    1's; ``mix+2table1``: half; ``mix+2table1+dfs``: 40 % Table 1's, 24 % DFS."""
+    if tag in FAMILIES:
+        return {tag: 1.0}
+    head, *terms = tag.split("+")
+    if head != MIX_TAG:
+        raise ValueError(f"unknown data family {tag!r}; choose mix[+[K]NAME...] (NAME: table1 or a family) "
+                         f"or one of {', '.join(FAMILIES)}")
+    weights = dict(MIX)
+    for term in terms:
+        m = re.fullmatch(r"(\d+(?:\.\d+)?)?([a-z_][a-z0-9_]*)", term)
+        name, times = (m.group(2), float(m.group(1) or 1)) if m else ("", 0.0)
+        if name not in FAMILIES and name != TABLE1_MEMBER or not 0 < times <= 100:
+            raise ValueError(f"bad mixture term {term!r} in {tag!r}: write [K]NAME, K a number in (0, 100], "
+                             f"NAME table1 or one of {', '.join(FAMILIES)}")
+        weights[name] = weights.get(name, 0.0) + times * EXTRA_UNIT
+    return weights
+
+
 # Table 1's route floors (moves) by grid side, applied to a maze's longer side
 FLOORS = ((48, 20), (32, 10), (16, 5), (1, 1))
 # Grid sides of the families' datasets: Table 1's and 64 (the size of common
 # learned-planner benchmarks); a multiple of 8, the U-Net's three halvings
 FAMILY_SIZES = (8, 16, 32, 48, 64)
 DEFAULT_N_TRAIN = 40_000  # train mazes of a families' dataset of a size Table 1 lacks
-MIX_TAG = "mix"  # DataConfig.family of a mixture (a key of MIXTURES); a family's own name gives that family alone
 
 
 def route_floor(height: int, width: int) -> int:
@@ -62,17 +84,15 @@ def draw_shape(size: int, family: str, rng: np.random.Generator) -> tuple[int, i
 
 
 def check_family_tag(tag: str) -> None:
-    if tag not in MIXTURES and tag not in FAMILIES:
-        raise ValueError(f"unknown data family {tag!r}; choose {' or '.join(MIXTURES)} or one of {', '.join(FAMILIES)}")
+    mixture(tag)
 
 
 def family_chunk(size: int, n: int, tag: str, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """n mazes of a mixture (tag ``mix``, ``mix+table1`` or ``mix+2table1``) or of one family,
-    on a size x size canvas."""
-    check_family_tag(tag)
-    mixture = MIXTURES.get(tag, {tag: 1.0})
-    names = list(mixture)
-    p = np.array([mixture[k] for k in names])
+    """n mazes of a mixture (:func:`mixture`: ``mix``, ``mix+table1``, ...) or of one
+    family, on a size x size canvas."""
+    weights = mixture(tag)
+    names = list(weights)
+    p = np.array([weights[k] for k in names])
     p = p / p.sum()
     out = {k: np.zeros((n, size, size), np.uint8) for k in ("walls", "start", "goal", "path")}
     meta = {k: np.zeros(n, np.int32) for k in ("length", "height", "width", "family")}

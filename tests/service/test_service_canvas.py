@@ -170,3 +170,5 @@ def test_a_net_of_the_mixture_with_table1_says_so_and_is_general():
     words = trained_on({"config": {"data": data}})
     assert words.startswith("the maze families' mixture, a third of it Table 1's random fields") and "40,000" in words
     assert LoadedModel("flow-16-all", "flow", 16, {"config": {"data": data}}, module=None).general
+    more = trained_on({"config": {"data": {**data, "family": "mix+2table1+dfs"}}})
+    assert more.startswith("the maze families' mixture with more rows of 2table1, dfs (mix+2table1+dfs)")

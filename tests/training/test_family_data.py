@@ -8,7 +8,7 @@ import pytest
 from genplanner.astar import astar, route_mask
 from genplanner.families import FAMILIES
 from training.data import DataConfig, generate, generate_split
-from training.family_data import family_chunk, family_eval_split, route_floor
+from training.family_data import MIX, family_chunk, family_eval_split, mixture, route_floor
 
 
 def test_chunk_rows_are_padded_mazes_with_their_a_star_path():
@@ -66,6 +66,20 @@ def test_mixture_with_table1_keeps_a_third_of_table1_mazes():
     assert 0.4 < half.mean() < 0.6  # mix+2table1: half of the rows Table 1's
     a, b = family_chunk(16, 30, "mix", np.random.default_rng(5)), family_chunk(16, 30, "mix", np.random.default_rng(5))
     assert all(np.array_equal(a[k], b[k]) for k in a) and (a["family"] >= 0).all()
+
+
+def test_a_mixture_tag_adds_weight_per_term_and_refuses_what_it_cannot_read():
+    share = lambda tag, name: mixture(tag)[name] / sum(mixture(tag).values())
+    assert mixture("mix") == MIX and mixture("dfs") == {"dfs": 1.0}
+    assert share("mix+table1", "table1") == pytest.approx(1 / 3) and share("mix+2table1", "table1") == pytest.approx(1 / 2)
+    assert share("mix+2table1+dfs", "table1") == pytest.approx(0.4)
+    assert share("mix+2table1+dfs", "dfs") == pytest.approx((2 + 9) / 45)  # MIX's own DFS weight plus the term's
+    assert list(mixture("mix+2table1")) == [*MIX, "table1"]  # the order the cached datasets were drawn in
+    for bad in ("mix+", "mix+2", "mix+0dfs", "mix+101dfs", "mix+mazes", "mixx", "mix+2table1+"):
+        with pytest.raises(ValueError):
+            mixture(bad)
+    d = family_chunk(16, 200, "mix+2dfs", np.random.default_rng(3))["family"]
+    assert 0.35 < (d == FAMILIES.index("dfs")).mean() < 0.6  # (2 + 18) / 38 of the rows
 
 
 def test_only_random_fields_take_a_density():
