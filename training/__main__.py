@@ -28,7 +28,7 @@ def _common(p: argparse.ArgumentParser, dataset: bool = True, mazes: bool = Fals
         p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
         if mazes:  # data and train: Table 1's generator at a density, or the maze families
             p.add_argument("--mazes", type=_mazes, default=("", (0.3, 0.3)), metavar="SPEC",
-                           help="table1[:P|:LO:HI], mix, mix+[2]table1, a family")
+                           help="table1[:P|:LO:HI], mix[+[K]NAME...], a family")
         else:
             p.add_argument("--density", type=parse_density, default=(0.3, 0.3), metavar="P",
                            help="wall probability, or lo:hi (default 0.3)")
@@ -129,7 +129,7 @@ def _every(text: str) -> tuple[int, int]:
 
 
 def _mazes(text: str) -> tuple[str, tuple[float, float]]:
-    """table1 (density 0.3), table1:P, table1:LO:HI, mix, mix+table1, mix+2table1 or one family -> (family, density)."""
+    """table1 (density 0.3), table1:P, table1:LO:HI, mix[+[K]NAME...] (training.family_data.mixture) or one family -> (family, density)."""
     from .family_data import check_family_tag
     name, _, density = text.partition(":")
     if name == "table1":
