@@ -194,6 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--conditioning", choices=["all", "walls", "start_goal", "none"], default="all", metavar="C",
                    help="channels shown: all walls start_goal none")
     t.add_argument("--self-cond", action="store_true", default=None, help="flow: the net also sees its last x̂_0")
+    t.add_argument("--self-cond-passes", type=_positive_int, default=1, metavar="K",
+                   help="x̂_0 shown from up to K chained passes (1)")
     t.add_argument("--unet", type=_unet, default={}, metavar="C:B:A",
                    help="width:res blocks:attn levels a,b (16:1:3)")
     t.add_argument("--every", type=_every, default=(500, 250), metavar="EVAL[:CKPT]",
@@ -310,6 +312,7 @@ def main(argv: list[str] | None = None) -> int:
                                onpolicy_fraction=onpolicy_fraction, onpolicy_loss=onpolicy_loss,
                                onestep_fraction=onestep_fraction, onestep_loss=onestep_loss,
                                onestep_fail_weight=onestep_fail_weight, precision=args.precision,
+                               self_cond_passes=args.self_cond_passes,
                                eval_every=eval_every, ckpt_every=ckpt_every)
         except ValueError as e:
             ap.error(str(e))

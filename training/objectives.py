@@ -12,7 +12,11 @@ x0: (B, 1, H, W) in {-1, 1}; cond: (B, 3, H, W).
 A self-conditioned flow net (``genplanner.selfcond``) is trained on both of
 its inputs: half the rows (drawn per row) get x̂_0 = x_t - t v from a first
 pass without gradient at the same x_t and t; the rest get zeros, as the first
-sampling step does.
+sampling step does.  With ``self_cond_passes`` K > 1 the x̂_0 shown is the last
+of k chained passes without gradient (k drawn per batch from 1..K; pass j sees
+pass j-1's x̂_0), so the net also learns to mend estimates better than a first
+guess, as the sampler's later steps hand it (weight-tied iteration, as in the
+recurrent maze solvers of Schwarzschild et al. 2021 and Bansal et al. 2022).
 """
 from __future__ import annotations
 
@@ -52,23 +56,28 @@ def _snr_trunc(i: torch.Tensor) -> torch.Tensor:
 _SNR_TRUNC_MEAN = float(_snr_trunc(torch.arange(diffusion.T)).mean())
 
 
-def _self_conditioned(model, x_t, t, cond, generator) -> torch.Tensor:
+def _self_conditioned(model, x_t, t, cond, generator, passes: int = 1) -> torch.Tensor:
     """cond with the x̂_0 channel: the net's own estimate (no gradient) on a
-    random half of the rows, zeros on the others."""
+    random half of the rows, zeros on the others; with passes K > 1, the estimate
+    of k chained passes, k ~ U{1..K} per batch."""
     prev = torch.zeros_like(x_t)
     rows = (torch.rand(x_t.shape[0], generator=generator) < 0.5).nonzero().reshape(-1).to(x_t.device)
+    k = 1 if passes == 1 else int(torch.randint(1, passes + 1, (1,), generator=generator))
     if len(rows):
         with torch.no_grad():
-            first = selfcond.condition(cond[rows], None)
-            v = model(x_t[rows], t[rows], first).float()
-            prev = prev.index_copy(0, rows, flow.x0_estimate(x_t[rows], v, t[rows]).to(prev.dtype))
+            est = None
+            for _ in range(k):
+                v = model(x_t[rows], t[rows], selfcond.condition(cond[rows], est)).float()
+                est = flow.x0_estimate(x_t[rows], v, t[rows]).to(prev.dtype)
+            prev = prev.index_copy(0, rows, est)
     return selfcond.condition(cond, prev)
 
 
 def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: torch.Generator,
-            diff_weighting: str = "uniform", t1_fraction: float = 0.0, self_cond: bool = False) -> torch.Tensor:
+            diff_weighting: str = "uniform", t1_fraction: float = 0.0, self_cond: bool = False,
+            self_cond_passes: int = 1) -> torch.Tensor:
     """self_cond: flow only, the net takes x̂_0 as a fourth condition channel
-    (the module docstring); t1_fraction: flow only, the share of rows trained
+    (the module docstring), from up to ``self_cond_passes`` chained passes; t1_fraction: flow only, the share of rows trained
     at t = 1 exactly (the one-step sampler's only call) rather than at t ~ U[0, 1]."""
     b = x0.shape[0]
     if kind != "flow" and (t1_fraction or self_cond):
@@ -81,7 +90,7 @@ def loss_fn(kind: str, model, x0: torch.Tensor, cond: torch.Tensor, generator: t
         t = t.to(x0.device)
         x_t = flow.interpolate(x0, x1, t)
         if self_cond:
-            cond = _self_conditioned(model, x_t, t, cond, generator)
+            cond = _self_conditioned(model, x_t, t, cond, generator, self_cond_passes)
         pred = model(x_t, t, cond)
         return F.mse_loss(pred.float(), flow.velocity_target(x0, x1))
     if kind == "diff":

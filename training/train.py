@@ -63,6 +63,7 @@ class TrainConfig:
     onestep_fraction: float = 0.0  # flow only: share of rows at t = 1 toward the route the net's own estimate favours (training.onestep)
     onestep_loss: str = "mse"  # mse | hinge: the one-step rows' loss (training.onestep)
     onestep_fail_weight: float = 1.0  # weight of a one-step row whose own plan is not single-path (training.onestep)
+    self_cond_passes: int = 1  # self-conditioned flow: x̂_0 shown from up to K chained passes (training.objectives)
     eval_every: int = 500
     eval_mazes: int = 100
     ckpt_every: int = 250
@@ -96,6 +97,10 @@ class TrainConfig:
         check_weight(self.onestep_fail_weight, "onestep_fail_weight")
         if self.onestep_fail_weight != 1 and not self.onestep_fraction:
             raise ValueError("onestep_fail_weight weights the one-step rows: it needs onestep_fraction > 0")
+        if not 1 <= self.self_cond_passes <= 8:
+            raise ValueError(f"self_cond_passes must be in 1..8, got {self.self_cond_passes}")
+        if self.self_cond_passes > 1 and self.kind != "flow":
+            raise ValueError("self_cond_passes is for --model flow only")
         if self.onestep_loss != "mse" and not self.onestep_fraction:
             raise ValueError("onestep_loss is the loss of the one-step rows: it needs onestep_fraction > 0")
         if self.onpolicy_loss not in ONPOLICY_LOSSES:
@@ -132,6 +137,10 @@ class RunConfig:
     data: DataConfig
     model: UNetConfig
     train: TrainConfig
+
+    def __post_init__(self):
+        if self.train.self_cond_passes > 1 and not self.model.self_cond:
+            raise ValueError("self_cond_passes > 1 chains the net's x̂_0 input: it needs a self-conditioned net (--self-cond)")
 
     @staticmethod
     def from_dict(d: dict) -> "RunConfig":
@@ -430,7 +439,7 @@ def train(run: RunConfig, out_dir: Path, data_dir: Path, resume: bool = False,
         o = m + onestep_rows(tc, len(x0))
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
             loss = loss_fn(tc.kind, net, x0[o:], cond[o:], g, tc.diff_weighting, t1_fraction=tc.t1_fraction,
-                           self_cond=run.model.self_cond) if o < len(x0) else 0.0
+                           self_cond=run.model.self_cond, self_cond_passes=tc.self_cond_passes) if o < len(x0) else 0.0
             if o:  # the batch's mean over its plain, on-policy and one-step rows
                 total = loss * (len(x0) - o)
                 if m:

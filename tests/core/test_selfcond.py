@@ -149,6 +149,42 @@ def test_the_flow_loss_shows_half_the_rows_their_own_estimate():
         loss_fn("diff", model, x0, cond, torch.Generator().manual_seed(0), self_cond=True)
 
 
+def test_chained_passes_hand_each_pass_the_last_estimate():
+    """passes K: k ~ U{1..K} chained passes without gradient, pass j shown pass
+    j-1's x̂_0 (x_t - t c, clipped), the trained pass the last one; K = 1 draws the
+    same rows and numbers as before."""
+    b = 64
+    x0 = torch.where(torch.rand(b, 1, 8, 8) < 0.5, 1.0, -1.0)
+    cond = (torch.rand(b, 3, 8, 8) < 0.3).float()
+    counts = set()
+    for seed in range(12):
+        model = Recorder(0.25)
+        loss_fn("flow", model, x0, cond, torch.Generator().manual_seed(seed), self_cond=True, self_cond_passes=3)
+        *chain, trained = model.seen
+        counts.add(len(chain))
+        assert torch.equal(chain[0], torch.zeros_like(chain[0]))
+        for later in chain[1:]:  # each later pass sees the same rows' estimate, not zeros
+            assert later.shape == chain[0].shape and later.abs().sum() > 0
+        assert int((trained.flatten(1).abs().sum(1) > 0).sum()) == len(chain[0])
+    assert counts == {1, 2, 3}
+    one, same = Recorder(0.25), Recorder(0.25)
+    a = loss_fn("flow", one, x0, cond, torch.Generator().manual_seed(0), self_cond=True)
+    c = loss_fn("flow", same, x0, cond, torch.Generator().manual_seed(0), self_cond=True, self_cond_passes=1)
+    assert torch.equal(a, c) and all(torch.equal(u, v) for u, v in zip(one.seen, same.seen))
+
+
+def test_chained_passes_need_a_self_conditioned_flow_net():
+    from training.train import RunConfig, TrainConfig, model_config_for
+    from training.data import table1_config
+    with pytest.raises(ValueError, match="1..8"):
+        TrainConfig(self_cond_passes=9)
+    with pytest.raises(ValueError, match="flow only"):
+        TrainConfig(kind="diff", self_cond_passes=2)
+    with pytest.raises(ValueError, match="self-conditioned net"):
+        RunConfig(table1_config(8), model_config_for("flow"), TrainConfig(self_cond_passes=2))
+    RunConfig(table1_config(8), model_config_for("flow", self_cond=True), TrainConfig(self_cond_passes=2))
+
+
 def test_a_self_conditioned_net_trains():
     torch.manual_seed(0)
     net = UNet(SC)
