@@ -7,7 +7,7 @@
 #   nonsquare  the same on the non-square shapes (5x44 48x17 24x48 31x40: the 48 models)
 #   small    non-square shapes the 8, 16 and 32 nets plan (5x8 8x6 7x8; 5x14 16x9 12x16; 9x30 32x17 20x32)
 #   mix      flow-48-mix (served by name) at every size, K = 1
-#            (flow-16-all and flow-32-all, also served by name, are in served and small)
+#            (flow-16-soup, served by name, is in served and small)
 #   table1   the served soups on the first 1,000 mazes of Table 1's eval split (250 at 8)
 #   best8    verified best-of-8 of the served flow nets (at 48 flow-48-all, which plans the mazes below 48x48)
 #   large    the served 48 nets on 64x64 and 96x96 mazes, the Table-1 48 net on 96x96 and 128x128
@@ -18,10 +18,10 @@
 #   page     docs/results/families.md from the JSON files
 # N (default 30) mazes per cell, N_NS (default 20) on the non-square shapes,
 # N8 (default 10) for best-of-8; THREADS (default 1) torch threads per process.
-# The served flow defaults: the weight soups flow-8-soup, flow-16-soup and flow-48-soup at 8,
-# 16 and 48 and flow-32-all (trained on the mixture with Table 1's mazes) at 32; at 48,
+# The served flow defaults: the weight soups flow-8-soup and flow-48-soup at 8 and 48, and
+# flow-16-all and flow-32-all (trained on mixtures with Table 1's mazes) at 16 and 32; at 48,
 # flow-48-all plans the mazes smaller than 48x48 (card "serves": "padded"). The Table-1 nets
-# flow-8 ... flow-48 are measured beside them, and so is flow-16-all (by name).
+# flow-8 ... flow-48 are measured beside them, and so is flow-16-soup (by name).
 set -eu
 N=${N:-30}; N_NS=${N_NS:-20}; N8=${N8:-10}; T=${THREADS:-1}
 out=docs/results
@@ -32,7 +32,7 @@ for part in $parts; do
   case $part in
     served)
       fe --models flow-8-soup flow-8 cnn-8 diff-8 --shapes 8 --n "$N" --out $out/families_served_8
-      fe --models flow-16-soup flow-16-all flow-16 cnn-16 diff-16 --shapes 16 --n "$N" --out $out/families_served_16
+      fe --models flow-16-all flow-16-soup flow-16 cnn-16 diff-16 --shapes 16 --n "$N" --out $out/families_served_16
       fe --models flow-32-all flow-32 cnn-32 diff-32 --shapes 32 --n "$N" --out $out/families_served_32
       fe --models flow-48-all flow-48-soup flow-48 cnn-48 diff-48 --shapes 48 --n "$N" --out $out/families_served_48 ;;
     nonsquare)
@@ -40,19 +40,19 @@ for part in $parts; do
       fe --models flow-48-all flow-48-soup --shapes nonsquare --n "$N_NS" --out $out/families_served_nonsquare_soup ;;
     small)
       fe --models flow-8-soup flow-8 --shapes 5x8 8x6 7x8 --n "$N_NS" --out $out/families_served_small_8
-      fe --models flow-16-soup flow-16-all flow-16 --shapes 5x14 16x9 12x16 --n "$N_NS" --out $out/families_served_small_16
+      fe --models flow-16-all flow-16-soup flow-16 --shapes 5x14 16x9 12x16 --n "$N_NS" --out $out/families_served_small_16
       fe --models flow-32-all flow-32 --shapes 9x30 32x17 20x32 --n "$N_NS" --out $out/families_served_small_32 ;;
     mix)
       fe --models flow-48-mix --shapes square --n "$N" --out $out/families_flow-48-mix
       fe --models flow-48-mix --shapes nonsquare --n "$N_NS" --out $out/families_flow-48-mix_nonsquare ;;
     table1)
-      for m in flow-8-soup:8 flow-16-soup:16 flow-32-all:32 flow-48-all:48 flow-48-soup:48; do
+      for m in flow-8-soup:8 flow-16-all:16 flow-16-soup:16 flow-32-all:32 flow-48-all:48 flow-48-soup:48; do
         python -m training.family_eval --threads "$T" --families table1 --models ${m%%:*} --shapes ${m##*:} \
           --n 1000 --out $out/families_table1_${m%%:*}
       done ;;
     best8)
       fe --models flow-8-soup --shapes 8 --n "$N8" --samples 8 --out $out/families_best8_8
-      fe --models flow-16-soup --shapes 16 --n "$N8" --samples 8 --out $out/families_best8_16
+      fe --models flow-16-all --shapes 16 --n "$N8" --samples 8 --out $out/families_best8_16
       fe --models flow-32-all --shapes 32 --n "$N8" --samples 8 --out $out/families_best8_32
       fe --models flow-48-all --shapes 48 --n "$N8" --samples 8 --out $out/families_best8_48 ;;
     large)
@@ -60,7 +60,7 @@ for part in $parts; do
       fe --models flow-48-all --shapes 64 96 --n 20 --out $out/families_large_flow-48-all
       fe --models flow-48-soup --shapes 64 96 --n 20 --out $out/families_large_flow-48-soup ;;
     mazedataset)
-      ${MD_PYTHON:-python} scripts/maze_dataset_eval.py --threads "$T" --models flow-8-soup:3 flow-16-soup:7 \
+      ${MD_PYTHON:-python} scripts/maze_dataset_eval.py --threads "$T" --models flow-8-soup:3 flow-16-all:7 \
         flow-32-all:15 flow-48-all:23 --n 50 --out $out/maze_dataset_served ;;
     figure)
       python -m training.family_figure --threads "$T" --models flow-48 flow-48-soup flow-48-all --size 48 --n 2 \
@@ -68,7 +68,7 @@ for part in $parts; do
     page)
       python -m training.family_report $out/families_served_{8,16,32,48,nonsquare,nonsquare_soup}.json \
         $out/families_served_small_{8,16,32}.json \
-        $out/families_flow-48-mix{,_nonsquare}.json $out/families_table1_flow-{8,16,48}-soup.json $out/families_table1_flow-{32,48}-all.json \
+        $out/families_flow-48-mix{,_nonsquare}.json $out/families_table1_flow-{8,16,48}-soup.json $out/families_table1_flow-{16,32,48}-all.json \
         $out/families_best8_{8,16,32,48}.json \
         $out/families_large_flow-48{,-all,-soup}.json --figure $out/families_plans.png --out $out/families.md ;;
     *) echo "unknown part $part" >&2; exit 2 ;;

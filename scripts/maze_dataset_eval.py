@@ -7,7 +7,7 @@ not a dependency of the project: install it beside it (it needs
 ``muutils==0.8.12`` here), e.g.
 
     python -m venv --system-site-packages /tmp/md && /tmp/md/bin/pip install muutils==0.8.12 maze-dataset
-    /tmp/md/bin/python scripts/maze_dataset_eval.py --models flow-8-soup:3 flow-16-soup:7 flow-32:15 \\
+    /tmp/md/bin/python scripts/maze_dataset_eval.py --models flow-8-soup:3 flow-16-all:7 flow-32:15 \\
         flow-48-soup:23 --n 50 --out docs/results/maze_dataset_served
 
 MODEL:R plans mazes of R x R lattice cells, drawn by ``LatticeMaze.as_pixels``

@@ -47,7 +47,7 @@ def test_the_model_a_kind_gets_is_unambiguous(registry):
     assert registry.choose("flow", 48, 48).name == "flow-48-soup"
     assert {registry.choose("flow", *shape).name for shape in ((40, 48), (47, 47), (5, 44))} == {"flow-48-all"}
     assert registry.choose("flow", 4, 60).name == "flow-48-soup"  # larger than every grid: the largest default
-    assert registry.choose("flow", 12, 16).name == "flow-16-soup" and registry.choose("flow", 8, 8).name == "flow-8-soup"
+    assert registry.choose("flow", 12, 16).name == "flow-16-all" and registry.choose("flow", 8, 8).name == "flow-8-soup"
     # at 32 the net of the families with Table 1's mazes plans every maze; the Table-1 ensemble by name
     assert {registry.choose("flow", *shape).name for shape in ((32, 32), (9, 30), (32, 17), (20, 20))} == {"flow-32-all"}
     assert registry.choose("flow-32", 32, 32).name == "flow-32" and not registry.models["flow-32"].general
@@ -64,8 +64,11 @@ def test_card_matches_the_model(name, registry):
         assert suffix == "1step" and card["conditioning"] == "all" and not m.is_default
         assert card["default_steps"] == card["max_steps"] == m.max_steps == 1 and card["eval"]["steps"] == 1
     elif suffix in ("mix", "all"):  # a planner of a mixture of the maze families (training.family_data)
-        mixtures = {"mix": {"mix"}, "all": {"mix+table1", "mix+2table1"}}[suffix]  # -all: with Table 1's mazes
-        assert card["config"]["data"]["family"] in mixtures and card["conditioning"] == "all"
+        family = card["config"]["data"]["family"]
+        terms = family.split("+")  # training.family_data.mixture: mix, then +[K]NAME terms
+        assert terms[0] == "mix" and card["conditioning"] == "all"
+        # -mix: the families' mixture alone; -all: with a term of Table 1's mazes
+        assert any(t.lstrip("0123456789.") == "table1" for t in terms[1:]) == (suffix == "all")
         assert m.general and m.is_default == (card.get("default", True) is not False)
     elif suffix == "soup":  # a weight soup of a Table-1 net and its fine-tune on the families (training.soup)
         members = card["training"]["soup"]
