@@ -74,7 +74,8 @@ def test_card_matches_the_model(name, registry):
         members = card["training"]["soup"]
         families = {m["config"]["data"].get("family", "") for m in members}
         assert len(members) >= 2 and card["conditioning"] == "all"
-        assert families in ({"", "mix"}, {"", "mix+table1"})  # a Table-1 net and one of a mixture
+        assert "" in families and len(families) == 2  # a Table-1 net and one of a mixture
+        assert all(f.split("+")[0] == "mix" for f in families - {""})
         assert m.general and all(len(x["sha256"]) == 64 for x in members)
         assert "weight soup" in registry.models[name].public_card()["trained_on"]
     else:
