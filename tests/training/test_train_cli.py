@@ -236,6 +236,7 @@ def card_flags(t: TrainConfig, m: UNetConfig, d: DataConfig) -> list[str]:
              "--n-train", str(d.n_train), "--conditioning", m.conditioning,
              "--unet", f"{m.base_channels}:{m.res_blocks}:{','.join(map(str, m.attn_levels))}",
              "--every", f"{t.eval_every}:{t.ckpt_every}", "--train-seed", str(t.seed), "--seed", str(d.seed),
+             "--self-cond-passes", str(t.self_cond_passes),
              "--mazes", d.family or "table1:{}:{}".format(*d.density)]
     return flags + ["--augment"] * t.augment + ["--self-cond"] * m.self_cond
 
