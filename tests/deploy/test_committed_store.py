@@ -64,11 +64,11 @@ def test_card_matches_the_model(name, registry):
         assert suffix == "1step" and card["conditioning"] == "all" and not m.is_default
         assert card["default_steps"] == card["max_steps"] == m.max_steps == 1 and card["eval"]["steps"] == 1
     elif suffix in ("mix", "all"):  # a planner of a mixture of the maze families (training.family_data)
+        from training.family_data import MIX_TAG, TABLE1_MEMBER, mixture
         family = card["config"]["data"]["family"]
-        terms = family.split("+")  # training.family_data.mixture: mix, then +[K]NAME terms
-        assert terms[0] == "mix" and card["conditioning"] == "all"
+        assert family.split("+")[0] == MIX_TAG and card["conditioning"] == "all"
         # -mix: the families' mixture alone; -all: with a term of Table 1's mazes
-        assert any(t.lstrip("0123456789.") == "table1" for t in terms[1:]) == (suffix == "all")
+        assert (TABLE1_MEMBER in mixture(family)) == (suffix == "all")
         assert m.general and m.is_default == (card.get("default", True) is not False)
     elif suffix == "soup":  # a weight soup of a Table-1 net and its fine-tune on the families (training.soup)
         members = card["training"]["soup"]
