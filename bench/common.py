@@ -275,3 +275,17 @@ def percentile(values: list[float], q: float) -> float | None:
     lo = int(pos)
     hi = min(lo + 1, len(v) - 1)
     return v[lo] + (v[hi] - v[lo]) * (pos - lo)
+
+
+def replace_section(doc: Path, begin: str, end: str, text: str) -> bool:
+    """Replace what lies between the ``begin`` and ``end`` markers of ``doc``
+    (a section of docs/benchmarks.md that one benchmark refreshes alone); False
+    if the file or either marker is missing."""
+    if not doc.exists():
+        return False
+    whole = doc.read_text()
+    if begin not in whole or end not in whole:
+        return False
+    head, rest = whole.split(begin, 1)
+    doc.write_text(head + begin + "\n" + text + "\n" + end + rest.split(end, 1)[1])
+    return True

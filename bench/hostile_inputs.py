@@ -33,7 +33,7 @@ import numpy as np
 if __package__ in (None, ""):  # `python bench/hostile_inputs.py`
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import ROOT, Server, scrape, store_cards, subset_store  # noqa: E402
+from bench.common import ROOT, Server, replace_section, scrape, store_cards, subset_store  # noqa: E402
 from genplanner import codec  # noqa: E402
 
 GRID = ["S..#", ".#..", "..#G"]
@@ -503,18 +503,6 @@ def markdown(res: dict) -> str:
 BEGIN, END = "<!-- hostile-inputs:begin -->", "<!-- hostile-inputs:end -->"
 
 
-def update_doc(doc: Path, table: str) -> bool:
-    """Replace the marked section of docs/benchmarks.md; False if there is none."""
-    if not doc.exists():
-        return False
-    text = doc.read_text()
-    if BEGIN not in text or END not in text:
-        return False
-    head, rest = text.split(BEGIN, 1)
-    doc.write_text(head + BEGIN + "\n" + table + "\n" + END + rest.split(END, 1)[1])
-    return True
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--store", type=Path, default=ROOT / "model_store")
@@ -526,7 +514,7 @@ def main(argv: list[str] | None = None) -> int:
     print(table)
     if args.json:
         args.json.write_text(json.dumps(res, indent=1))
-    if args.update_doc and not update_doc(ROOT / "docs" / "benchmarks.md", table):
+    if args.update_doc and not replace_section(ROOT / "docs" / "benchmarks.md", BEGIN, END, table):
         print("docs/benchmarks.md has no hostile-inputs section; run bench.serve_bench", file=sys.stderr)
         return 1
     return 0 if all(r["verdict"] == "as expected" for r in res["cases"]) else 1

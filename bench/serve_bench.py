@@ -51,7 +51,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # `python bench/serve_bench.py`
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench import hostile_inputs  # noqa: E402
+from bench import hostile_inputs, op_profile  # noqa: E402
 from bench.common import (ROOT, Server, histogram_delta, machine, maze_pool, percentile, pick_model,  # noqa: E402
                           plan_body, scrape, store_cards, subset_store, wait_idle)
 from genplanner.runtimes import CACHE_DIR, DEFAULT_RUNTIME, RUNTIMES, cpu_features  # noqa: E402
@@ -86,6 +86,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, help="markdown report (default docs/benchmarks.md)")
     p.add_argument("--json", type=Path, help="results (default bench/results.json)")
     p.add_argument("--no-hostile", action="store_true", help="skip the hostile-inputs / overload table")
+    p.add_argument("--no-op-profile", action="store_true", help="skip ONNX Runtime's per-node profile")
     p.add_argument("--runtimes", nargs="+", choices=RUNTIMES, default=[DEFAULT_RUNTIME, "torchscript"],
                    help="GENPLANNER_RUNTIME of the main (on / off) servers first, then the runtimes compared at "
                         "1 client and in the raw floor (default: %(default)s)")
@@ -431,6 +432,11 @@ def _run(args, info, cards, chosen, notes, store, t_start) -> int:
     results["cpu_features"] = cpu_features()
     for size, mazes in pools.items():
         results["cpu_work_us"][str(size)] = cpu_work_us(mazes)
+    if not args.no_op_profile and "onnxruntime" in args.runtimes:
+        log("ONNX Runtime per-node profile at batch 1 and 64")
+        results["op_profile"] = op_profile.collect(store, [n for n in chosen if cards[n]["kind"] == "flow"] or chosen,
+                                                   [1, 8] if args.quick else [1, 64], args.threads,
+                                                   16 if args.quick else 128, results["matmul_gflops"])
     if not args.no_hostile:
         log("hostile inputs, overload, deadline, shutdown")
         results["hostile"] = hostile_inputs.collect(args.store)
@@ -649,6 +655,9 @@ def machine_report(results, args) -> list[str]:
                 cells += [fmt(ms, 2), fmt(g, 1), f"{g / mm:.0%}" if g and mm else "-"]
             L.append(f"| {b} | " + " | ".join(cells) + " |")
         L.append("")
+    L += ["Where a call's time goes (why the share stops where it does):", "", op_profile.BEGIN,
+          op_profile.markdown(results["op_profile"]) if results.get("op_profile") else "not run (--no-op-profile)",
+          op_profile.END, "", "Refresh only this section: `python -m bench.op_profile --update-doc`.", ""]
     L += ["Single client, batching on, one server per runtime (latencies ms, client side):", "",
           "| model | runtime | p50 | p95 | plans/s |", "|---|---|---|---|---|"]
     for r in results.get("runtime_p50", []):
