@@ -141,7 +141,9 @@ def after_warmup(events: list[dict], warmup: int) -> list[dict]:
 
 
 def collect(store: Path, models: list[str], batches: list[int], threads: int, calls: int,
-            matmul_gflops: float | None = None) -> dict:
+            matmul_gflops: float | None = None, cache: Path | None = None) -> dict:
+    """The profile of each model at each batch size (``cache``: the runtime cache
+    the ONNX files are read from and written to, default the store's own)."""
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -152,7 +154,7 @@ def collect(store: Path, models: list[str], batches: list[int], threads: int, ca
     rate = matmul_gflops or matmul_rate(threads)
     res = {"threads": threads, "matmul_gflops": rate, "models": {}}
     torch.set_num_threads(1)
-    cache = store / runtimes.CACHE_DIR
+    cache = Path(cache) if cache is not None else store / runtimes.CACHE_DIR
     for name in models:
         pt = store / f"{name}.pt"
         card = json.loads(pt.with_suffix(".json").read_text())

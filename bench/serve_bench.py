@@ -433,10 +433,12 @@ def _run(args, info, cards, chosen, notes, store, t_start) -> int:
     for size, mazes in pools.items():
         results["cpu_work_us"][str(size)] = cpu_work_us(mazes)
     if not args.no_op_profile and "onnxruntime" in args.runtimes:
-        log("ONNX Runtime per-node profile at batch 1 and 64")
+        batches = [1, 8] if args.quick else [1, 64]
+        log(f"ONNX Runtime per-node profile at batch {batches}")
         results["op_profile"] = op_profile.collect(store, [n for n in chosen if cards[n]["kind"] == "flow"] or chosen,
-                                                   [1, 8] if args.quick else [1, 64], args.threads,
-                                                   16 if args.quick else 128, results["matmul_gflops"])
+                                                   batches, args.threads,
+                                                   16 if args.quick else 128, results["matmul_gflops"],
+                                                   args.store / CACHE_DIR)
     if not args.no_hostile:
         log("hostile inputs, overload, deadline, shutdown")
         results["hostile"] = hostile_inputs.collect(args.store)
