@@ -15,15 +15,18 @@
 #   mazedataset  the served defaults on the maze-dataset package's generators (another
 #            implementation; needs the package beside the project: MD_PYTHON, see the script)
 #   figure   a few plans per family (docs/results/families_plans.png)
-#   page     docs/results/families.md from the JSON files
+#   page     docs/results/families.md from the JSON files (PAGE_NOTE: a note under its title)
 # N (default 30) mazes per cell, N_NS (default 20) on the non-square shapes,
 # N8 (default 10) for best-of-8; THREADS (default 1) torch threads per process.
+# A served default measured in a file of its own (one that was replaced after the
+# others were measured) gets N_DEF (default 50) and N_DEF_NS (default 30) mazes: of
+# two rows of one cell the page keeps the one of more mazes (training.family_report).
 # The served flow defaults: the weight soups flow-8-soup and flow-48-soup at 8 and 48, and
 # flow-16-all and flow-32-all (trained on mixtures with Table 1's mazes) at 16 and 32; at 48,
 # flow-48-all plans the mazes smaller than 48x48 (card "serves": "padded"). The Table-1 nets
 # flow-8 ... flow-48 are measured beside them, and so is flow-16-soup (by name).
 set -eu
-N=${N:-30}; N_NS=${N_NS:-20}; N8=${N8:-10}; T=${THREADS:-1}
+N=${N:-30}; N_NS=${N_NS:-20}; N8=${N8:-10}; T=${THREADS:-1}; N_DEF=${N_DEF:-50}; N_DEF_NS=${N_DEF_NS:-30}
 out=docs/results
 fe() { python -m training.family_eval --threads "$T" --families table1 random open dfs kruskal prim wilson braid \
   percolation rooms caves blocks "$@"; }
@@ -33,7 +36,8 @@ for part in $parts; do
     served)
       fe --models flow-8-soup flow-8 cnn-8 diff-8 --shapes 8 --n "$N" --out $out/families_served_8
       fe --models flow-16-all flow-16-soup flow-16 cnn-16 diff-16 --shapes 16 --n "$N" --out $out/families_served_16
-      fe --models flow-32-all flow-32 cnn-32 diff-32 --shapes 32 --n "$N" --out $out/families_served_32
+      fe --models flow-32 cnn-32 diff-32 --shapes 32 --n "$N" --out $out/families_served_32
+      fe --models flow-32-all --shapes 32 --n "$N_DEF" --out $out/families_served_32_all
       fe --models flow-48-all flow-48-soup flow-48 cnn-48 diff-48 --shapes 48 --n "$N" --out $out/families_served_48 ;;
     nonsquare)
       fe --models flow-48 cnn-48 diff-48 --shapes nonsquare --n "$N_NS" --out $out/families_served_nonsquare
@@ -41,7 +45,8 @@ for part in $parts; do
     small)
       fe --models flow-8-soup flow-8 --shapes 5x8 8x6 7x8 --n "$N_NS" --out $out/families_served_small_8
       fe --models flow-16-all flow-16-soup flow-16 --shapes 5x14 16x9 12x16 --n "$N_NS" --out $out/families_served_small_16
-      fe --models flow-32-all flow-32 --shapes 9x30 32x17 20x32 --n "$N_NS" --out $out/families_served_small_32 ;;
+      fe --models flow-32 --shapes 9x30 32x17 20x32 --n "$N_NS" --out $out/families_served_small_32
+      fe --models flow-32-all --shapes 9x30 32x17 20x32 --n "$N_DEF_NS" --out $out/families_served_small_32_all ;;
     mix)
       fe --models flow-48-mix --shapes square --n "$N" --out $out/families_flow-48-mix
       fe --models flow-48-mix --shapes nonsquare --n "$N_NS" --out $out/families_flow-48-mix_nonsquare ;;
@@ -67,10 +72,11 @@ for part in $parts; do
         --out $out/families_plans.png ;;
     page)
       python -m training.family_report $out/families_served_{8,16,32,48,nonsquare,nonsquare_soup}.json \
-        $out/families_served_small_{8,16,32}.json \
+        $out/families_served_32_all.json $out/families_served_small_{8,16,32}.json $out/families_served_small_32_all.json \
         $out/families_flow-48-mix{,_nonsquare}.json $out/families_table1_flow-{8,16,48}-soup.json $out/families_table1_flow-{16,32,48}-all.json \
         $out/families_best8_{8,16,32,48}.json \
-        $out/families_large_flow-48{,-all,-soup}.json --figure $out/families_plans.png --out $out/families.md ;;
+        $out/families_large_flow-48{,-all,-soup}.json --figure $out/families_plans.png --out $out/families.md \
+        ${PAGE_NOTE:+--note "$PAGE_NOTE"} ;;
     *) echo "unknown part $part" >&2; exit 2 ;;
   esac
 done

@@ -54,8 +54,10 @@ def _area(shape: str) -> tuple:
     return (h != w, max(h, w), h * w)
 
 
-def render(rows: list[dict], figure: dict | None = None, figure_path: str | None = None) -> str:
+def render(rows: list[dict], figure: dict | None = None, figure_path: str | None = None,
+           notes: list[str] | None = None) -> str:
     lines = ["# Maze families: every kind of maze, every size", "",
+             *[f"> **Note:** {n}\n" for n in notes or []],
              "Written by `python -m training.family_report` from the JSON files of `python -m training.family_eval` "
              "(do not edit by hand; rerun the commands). Held-out mazes of each family "
              f"(`genplanner/families.py`, `training/family_data.py`, seed {EVAL_SEED}); `{TABLE1}` is the first n "
@@ -90,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("inputs", type=Path, nargs="+", help="JSON files written by training.family_eval --out")
     ap.add_argument("--figure", type=Path, default=None, help="a PNG of training.family_figure (its JSON beside it)")
     ap.add_argument("--out", type=Path, default=Path("docs/results/families.md"))
+    ap.add_argument("--note", action="append", default=[], help="a line under the title (repeatable): what a "
+                    "reader must know, e.g. which columns are of weights since replaced")
     args = ap.parse_args(argv)
     figure_json = None if args.figure is None else args.figure.with_suffix(".json")
     try:
@@ -98,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(str(e))
     figure = None if figure_json is None else json.loads(figure_json.read_text())
     rel = None if args.figure is None else os.path.relpath(args.figure, args.out.parent)
-    args.out.write_text(render(rows, figure, rel))
+    args.out.write_text(render(rows, figure, rel, args.note))
     print(f"{args.out}: {len(rows)} rows")
     return 0
 

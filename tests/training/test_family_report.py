@@ -50,3 +50,15 @@ def test_a_file_that_is_not_rows_is_refused(tmp_path):
     bad.write_text(json.dumps({"a": 1}))
     with pytest.raises(SystemExit):
         FR.main([str(bad), "--out", str(tmp_path / "o.md")])
+
+
+def test_notes_go_under_the_title(tmp_path):
+    src = tmp_path / "families_a.json"
+    src.write_text(json.dumps([row("flow-48", "dfs", 48, 48, 1, 30, 3.3, 3.3)]))
+    out = tmp_path / "families.md"
+    FR.main([str(src), "--out", str(out), "--note", "first", "--note", "second"])
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("# Maze families")
+    assert lines[2] == "> **Note:** first" and lines[4] == "> **Note:** second"
+    FR.main([str(src), "--out", str(out)])
+    assert "**Note:**" not in out.read_text()
