@@ -200,7 +200,8 @@ def _pct(x) -> str:
 
 
 def markdown(res: dict) -> str:
-    L = [f"ONNX Runtime's per-node profile (`python -m bench.op_profile`), {res['threads']} threads; "
+    L = [f"ONNX Runtime's per-node profile (`{res.get('command') or 'python -m bench.op_profile'}`"
+         f"{', ' + res['date'] if res.get('date') else ''}), {res['threads']} thread(s); "
          f"fp32 matmul rate in the same process: {res['matmul_gflops']:.1f} GFLOP/s. "
          "Time share per kind of node, and each kind's FLOPs (counted on the TorchScript module) over its time.", ""]
     L.append("| model | batch | ms per call (profiled) | conv: time, GFLOP/s, share of matmul rate | "
@@ -237,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--update-doc", action="store_true", help="rewrite the section in docs/benchmarks.md")
     args = p.parse_args(argv)
     res = collect(args.store, args.models, args.batches, args.threads, args.calls)
+    res["command"] = " ".join(["python -m bench.op_profile", *(sys.argv[1:] if argv is None else argv)])
+    res["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     table = markdown(res)
     print(table)
     if args.json:
