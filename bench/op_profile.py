@@ -203,7 +203,9 @@ def markdown(res: dict) -> str:
     L = [f"ONNX Runtime's per-node profile (`{res.get('command') or 'python -m bench.op_profile'}`"
          f"{', ' + res['date'] if res.get('date') else ''}), {res['threads']} thread(s); "
          f"fp32 matmul rate in the same process: {res['matmul_gflops']:.1f} GFLOP/s. "
-         "Time share per kind of node, and each kind's FLOPs (counted on the TorchScript module) over its time.", ""]
+         "Time share per kind of node, and each kind's FLOPs (counted on the TorchScript module) over its time. "
+         "The profiler times every node, which slows small calls most: the profiled ms per call are above the "
+         "raw step times above, the shares below theirs; the split between kinds is what this table is for.", ""]
     L.append("| model | batch | ms per call (profiled) | conv: time, GFLOP/s, share of matmul rate | "
              "matmul: time, GFLOP/s | layout reorders: time | other ops: time | whole call: share | "
              "conv + matmul alone: share |")
