@@ -289,3 +289,17 @@ def replace_section(doc: Path, begin: str, end: str, text: str) -> bool:
     head, rest = whole.split(begin, 1)
     doc.write_text(head + begin + "\n" + text + "\n" + end + rest.split(end, 1)[1])
     return True
+
+
+def emit_section(table: str, res: dict, json_path: Path | None, update_doc: bool, begin: str, end: str,
+                 what: str) -> bool:
+    """What a benchmark with a refreshable section of docs/benchmarks.md does
+    with its table: print it, write ``res`` to ``json_path`` (if given) and, with
+    ``update_doc``, replace the section; False if the doc has no such section."""
+    print(table)
+    if json_path:
+        json_path.write_text(json.dumps(res, indent=1))
+    if update_doc and not replace_section(ROOT / "docs" / "benchmarks.md", begin, end, table):
+        print(f"docs/benchmarks.md has no {what} section; run bench.serve_bench", file=sys.stderr)
+        return False
+    return True

@@ -33,7 +33,7 @@ import numpy as np
 if __package__ in (None, ""):  # `python bench/hostile_inputs.py`
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import ROOT, Server, replace_section, scrape, store_cards, subset_store  # noqa: E402
+from bench.common import ROOT, Server, emit_section, scrape, store_cards, subset_store  # noqa: E402
 from genplanner import codec  # noqa: E402
 
 GRID = ["S..#", ".#..", "..#G"]
@@ -510,12 +510,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, help="also write the results here")
     args = p.parse_args(argv)
     res = collect(args.store)
-    table = markdown(res)
-    print(table)
-    if args.json:
-        args.json.write_text(json.dumps(res, indent=1))
-    if args.update_doc and not replace_section(ROOT / "docs" / "benchmarks.md", BEGIN, END, table):
-        print("docs/benchmarks.md has no hostile-inputs section; run bench.serve_bench", file=sys.stderr)
+    if not emit_section(markdown(res), res, args.json, args.update_doc, BEGIN, END, "hostile-inputs"):
         return 1
     return 0 if all(r["verdict"] == "as expected" for r in res["cases"]) else 1
 

@@ -33,7 +33,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # `python bench/op_profile.py`
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.common import ROOT, replace_section  # noqa: E402
+from bench.common import ROOT, emit_section  # noqa: E402
 
 KINDS = ("conv", "matmul", "layout", "other")
 BEGIN, END = "<!-- op-profile:begin -->", "<!-- op-profile:end -->"
@@ -242,12 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     res = collect(args.store, args.models, args.batches, args.threads, args.calls)
     res["command"] = " ".join(["python -m bench.op_profile", *(sys.argv[1:] if argv is None else argv)])
     res["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    table = markdown(res)
-    print(table)
-    if args.json:
-        args.json.write_text(json.dumps(res, indent=1))
-    if args.update_doc and not replace_section(ROOT / "docs" / "benchmarks.md", BEGIN, END, table):
-        print("docs/benchmarks.md has no op-profile section; run bench.serve_bench", file=sys.stderr)
+    if not emit_section(markdown(res), res, args.json, args.update_doc, BEGIN, END, "op-profile"):
         return 1
     return 0
 

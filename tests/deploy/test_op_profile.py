@@ -86,3 +86,16 @@ def test_a_marked_section_is_replaced_and_nothing_else(tmp_path):
     doc.write_text("no markers\n")
     assert not replace_section(doc, op.BEGIN, op.END, "x") and doc.read_text() == "no markers\n"
     assert not replace_section(tmp_path / "missing.md", op.BEGIN, op.END, "x")
+
+
+def test_a_section_is_printed_saved_and_refused_without_its_markers(tmp_path, capsys, monkeypatch):
+    from bench import common
+
+    out = tmp_path / "r.json"
+    assert common.emit_section("the table", {"a": 1}, out, False, op.BEGIN, op.END, "op-profile")
+    assert capsys.readouterr().out == "the table\n" and out.read_text() == '{\n "a": 1\n}'
+    monkeypatch.setattr(common, "ROOT", tmp_path)  # a tree whose docs/benchmarks.md lacks the section
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "benchmarks.md").write_text("no markers\n")
+    assert not common.emit_section("t", {}, None, True, op.BEGIN, op.END, "op-profile")
+    assert "no op-profile section" in capsys.readouterr().err
