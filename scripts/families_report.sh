@@ -10,8 +10,9 @@
 #            (flow-16-soup, served by name, is in served and small)
 #   table1   the served soups on the first 1,000 mazes of Table 1's eval split (250 at 8)
 #   best8    verified best-of-8 of the served flow nets (at 48 flow-48-all, which plans the mazes below 48x48)
-#   large    the served 48 nets on 64x64 and 96x96 mazes, the Table-1 48 net on 96x96 and 128x128
-#            (report only: no 64 net yet; the service runs a larger maze on its largest net)
+#   large    the 64 net (flow-64-all, served by name) on 64x64, 96x96 and
+#            128x128 mazes, the served 48 nets on 64x64 and 96x96, the Table-1 48 net on 96x96 and 128x128
+#            (past 64 a report: the service runs a maze larger than every grid on its largest net)
 #   mazedataset  the served defaults on the maze-dataset package's generators (another
 #            implementation; needs the package beside the project: MD_PYTHON, see the script)
 #   figure   a few plans per family (docs/results/families_plans.png)
@@ -65,6 +66,7 @@ for part in $parts; do
       fe --models flow-48-all --shapes 48 --n "$N8" --samples 8 --out $out/families_best8_48 ;;
     large)
       fe --models flow-48 --shapes large --n 20 --out $out/families_large_flow-48
+      fe --models flow-64-all --shapes 64 96 128 --n 20 --out $out/families_large_flow-64-all
       fe --models flow-48-all --shapes 64 96 --n 20 --out $out/families_large_flow-48-all
       fe --models flow-48-soup --shapes 64 96 --n 20 --out $out/families_large_flow-48-soup ;;
     mazedataset)
@@ -78,7 +80,7 @@ for part in $parts; do
         $out/families_served_{32,48}_all.json $out/families_served_48_soup.json $out/families_served_nonsquare_all.json $out/families_served_small_{8,16,32}.json $out/families_served_small_32_all.json \
         $out/families_flow-48-mix{,_nonsquare}.json $out/families_table1_flow-{8,16,48}-soup.json $out/families_table1_flow-{16,32,48}-all.json \
         $out/families_best8_{8,16,32,48}.json \
-        $out/families_large_flow-48{,-all,-soup}.json --figure $out/families_plans.png --out $out/families.md \
+        $out/families_large_flow-48{,-all,-soup}.json $out/families_large_flow-64-all.json --figure $out/families_plans.png --out $out/families.md \
         ${PAGE_NOTE:+--note "$PAGE_NOTE"} ;;
     *) echo "unknown part $part" >&2; exit 2 ;;
   esac

@@ -47,6 +47,8 @@ def test_the_model_a_kind_gets_is_unambiguous(registry):
     assert registry.choose("flow", 48, 48).name == "flow-48-soup"
     assert {registry.choose("flow", *shape).name for shape in ((40, 48), (47, 47), (5, 44))} == {"flow-48-all"}
     assert registry.choose("flow", 4, 60).name == "flow-48-soup"  # larger than every grid: the largest default
+    # the 64 net is served by name only (card "default": false): level with the soup at 64x64, measured
+    assert registry.choose("flow-64-all", 64, 64).name == "flow-64-all" and not registry.models["flow-64-all"].is_default
     assert registry.choose("flow", 12, 16).name == "flow-16-all" and registry.choose("flow", 8, 8).name == "flow-8-soup"
     # at 32 the net of the families with Table 1's mazes plans every maze; the Table-1 ensemble by name
     assert {registry.choose("flow", *shape).name for shape in ((32, 32), (9, 30), (32, 17), (20, 20))} == {"flow-32-all"}
