@@ -37,6 +37,7 @@ for part in $parts; do
     served)
       fe --models flow-8-soup flow-8 cnn-8 diff-8 --shapes 8 --n "$N" --out $out/families_served_8
       fe --models flow-16-all flow-16-soup flow-16 cnn-16 diff-16 --shapes 16 --n "$N" --out $out/families_served_16
+      fe --models flow-16-all --shapes 16 --n "$N_DEF" --out $out/families_served_16_all
       fe --models flow-32 cnn-32 diff-32 --shapes 32 --n "$N" --out $out/families_served_32
       fe --models flow-32-all --shapes 32 --n "$N_DEF" --out $out/families_served_32_all
       fe --models flow-48 cnn-48 diff-48 --shapes 48 --n "$N" --out $out/families_served_48
@@ -77,7 +78,7 @@ for part in $parts; do
         --out $out/families_plans.png ;;
     page)
       python -m training.family_report $out/families_served_{8,16,32,48,nonsquare,nonsquare_soup}.json \
-        $out/families_served_{32,48}_all.json $out/families_served_48_soup.json $out/families_served_nonsquare_all.json $out/families_served_small_{8,16,32}.json $out/families_served_small_32_all.json \
+        $out/families_served_{16,32,48}_all.json $out/families_served_48_soup.json $out/families_served_nonsquare_all.json $out/families_served_small_{8,16,32}.json $out/families_served_small_32_all.json \
         $out/families_flow-48-mix{,_nonsquare}.json $out/families_table1_flow-{8,16,48}-soup.json $out/families_table1_flow-{16,32,48}-all.json \
         $out/families_best8_{8,16,32,48}.json \
         $out/families_large_flow-48{,-all,-soup}.json $out/families_large_flow-64-all.json --figure $out/families_plans.png --out $out/families.md \
